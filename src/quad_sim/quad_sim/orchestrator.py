@@ -286,6 +286,7 @@ class Progress:
         if not force and now - self._last_print < period_s:
             return
         self._last_print = now
+        sim_time_s = min(sim_time_s, self.duration_s)   # realtime: the simulator's exit
         wall = now - self.start
         rtf = sim_time_s / wall if wall > 0 else 0.0
         end = '\r' if self.stream.isatty() and not force else '\n'
@@ -301,6 +302,13 @@ class RunWatcher:
     (:data:`HEARTBEATS`) is subscribed raw (never deserialized: the callback
     keeps the bytes and the wall time), so that the orchestrator can tell
     which node stopped answering (:meth:`silent`).
+
+    Only the newest sample of each topic matters, so every subscription
+    keeps one and :meth:`spin` takes them a few times a second rather than
+    as they come: spinning on each of the 1,000-1,500 samples per second
+    (``/clock`` and the 500 Hz wrench) took a third of a core on the
+    2-core machine the whole run shares (measured with ``top``-style
+    CPU sampling in realtime mode: 35 % before, see bench/NOTES.md).
     """
 
     def __init__(self, domain_id: int, heartbeats: dict[str, str], tick_ns: int,
@@ -324,12 +332,13 @@ class RunWatcher:
         self.last_wall: dict[str, float] = {}     # node -> wall time of its newest output
         self.last_data: dict[str, bytes] = {}     # node -> its newest output (CDR)
         self.topics = dict(heartbeats)
+        self.taken = 0                            # samples taken (see spin)
         self.node.create_subscription(
             Clock, topics.CLOCK, self._on_clock,
             QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         # Reliable, so that a heartbeat the transport dropped is not mistaken
-        # for silence; a small depth: only the newest one matters.
-        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+        # for silence; depth 1: only the newest one matters.
+        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                               reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.VOLATILE)
         for name, topic in heartbeats.items():
@@ -339,6 +348,7 @@ class RunWatcher:
                 reliable, raw=True)
 
     def _on_clock(self, msg) -> None:
+        self.taken += 1
         self.clock_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
         self.sim_time_s = self.clock_ns * 1e-9
         if self.ticking_since is None:
@@ -346,6 +356,7 @@ class RunWatcher:
         self.last_wall['quad_sim'] = time.monotonic()
 
     def _on_heartbeat(self, name: str, data: bytes) -> None:
+        self.taken += 1
         now = time.monotonic()
         self.last_data[name] = data
         self.last_wall[name] = now
@@ -397,9 +408,19 @@ class RunWatcher:
         return None
 
     def spin(self, duration_s: float) -> None:
-        deadline = time.monotonic() + duration_s
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=max(0.0, deadline - time.monotonic()))
+        """Sleep ``duration_s``, then take the newest sample of every topic."""
+        time.sleep(duration_s)
+        # One ready sample per subscription at most (depth 1); the bound only
+        # guards against a publisher faster than this loop.
+        for _ in range(4 * (len(self.topics) + 1)):
+            taken = self.taken
+            self.executor.spin_once(timeout_sec=0.0)
+            if self.taken == taken:
+                break
+        if not self.lockstep and self.ticking_since is not None:
+            # Realtime has no /clock: the progress is the wall time since the
+            # simulator's output was first heard here (after discovery).
+            self.sim_time_s = time.monotonic() - self.ticking_since
 
     def close(self) -> None:
         self.node.destroy_node()
