@@ -222,3 +222,40 @@ def test_ready_flag_waits_for_every_link_at_this_end(lease, tmp_path):
             harness.close()
         watcher.close()
     assert 'links matched: ready' in node.log()
+
+
+def test_realtime_priority_puts_every_thread_of_the_node_under_sched_fifo(lease, harness,
+                                                                          tmp_path):
+    from quad_common import scheduling
+    node = start_node(lease, 'fo_attitude_controller', 'attitude_controller_node', tmp_path,
+                      params={'mode': 'realtime', 'realtime.priority': 9})
+    try:
+        assert harness.wait_matched(), node.log()
+        priorities = [scheduling.fifo_priority_of(tid)
+                      for tid in scheduling.thread_ids(node.process.pid)]
+        log = node.log()
+    finally:
+        assert node.stop() == 0, node.log()
+    # Every thread: the executor's and the middleware's (more than a handful).
+    assert len(priorities) > 3
+    if 'running under the normal scheduler' in log:
+        # An unprivileged user: the node says why and flies on.
+        assert 'CAP_SYS_NICE' in log and set(priorities) == {0}
+    else:
+        # Threads the middleware starts later (discovery) inherit the scheduler.
+        assert 'threads under SCHED_FIFO priority 9' in log
+        assert priorities == [9] * len(priorities)
+
+
+def test_realtime_priority_is_ignored_in_lockstep(lease, harness, tmp_path):
+    from quad_common import scheduling
+    node = start_node(lease, 'fo_attitude_controller', 'attitude_controller_node', tmp_path,
+                      params={'realtime.priority': 9})
+    try:
+        assert harness.wait_matched(), node.log()
+        priorities = [scheduling.fifo_priority_of(tid)
+                      for tid in scheduling.thread_ids(node.process.pid)]
+    finally:
+        assert node.stop() == 0, node.log()
+    assert set(priorities) == {0}
+    assert 'realtime.priority applies to realtime mode only' in node.log()

@@ -46,7 +46,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Bool
 
 from quad_common.config import ConfigError, load_schedule, load_vehicle
-from quad_common import topics
+from quad_common import scheduling, topics
 from quad_common.cdr import CdrError, stamp_ns_of
 from quad_common.conversions import InvalidMessage, odometry_from_bytes, stamp_to_ns
 from quad_common.lockstep import Arrival, InputRule, TickGate, out_of_order
@@ -99,6 +99,7 @@ class TickedNode(Node):
             self, 'deadline_timeout_s', 0.0,
             'lockstep: wall time to wait for the inputs of a tick before a missed '
             'deadline, s (0 = the schedule\'s)', 0.0, 600.0)
+        declare_realtime_priority(self)
         self.ready_subscribers = parse_subscriber_counts(declare(
             self, 'start_barrier.subscribers', [''],
             'lockstep: <topic>=<count> for outputs that must match that many subscriptions '
@@ -382,6 +383,36 @@ def wait_for_acknowledgements(node: Node, timeout_s: float = ACK_TIMEOUT_S) -> l
     return unacknowledged
 
 
+def declare_realtime_priority(node: Node) -> int:
+    """Declare ``realtime.priority`` (:mod:`quad_common.scheduling`); its value."""
+    return declare(node, scheduling.PARAMETER, 0, scheduling.DESCRIPTION, 0,
+                   scheduling.MAX_PRIORITY)
+
+
+def _schedule(node: Node) -> None:
+    """Realtime mode: freeze the start-up objects, then the node's scheduling priority.
+
+    After the executor was made and the node added, so that the threads the
+    middleware started for them are there to be raised with the main one.
+    Lockstep waits for messages, not for the clock: the priority is ignored.
+    """
+    priority = node.get_parameter(scheduling.PARAMETER).value \
+        if node.has_parameter(scheduling.PARAMETER) else 0
+    if getattr(node, 'mode', None) != 'realtime':
+        if priority:
+            node.get_logger().warning(f'{scheduling.PARAMETER} applies to realtime mode '
+                                      'only; ignored in lockstep')
+        return
+    scheduling.freeze_startup_objects()
+    problem = scheduling.set_fifo_priority(priority)
+    if problem is not None:
+        node.get_logger().warning(f'{scheduling.PARAMETER}: {problem}; running under the '
+                                  'normal scheduler')
+    elif priority:
+        node.get_logger().info(f'{scheduling.PARAMETER}: {len(scheduling.thread_ids())} '
+                               f'threads under SCHED_FIFO priority {priority}')
+
+
 def run_node(factory: Callable[[], Node], args: Optional[list[str]] = None,
              spin: Callable[[Node, Any, StopRequest], int] = spin_until_stopped,
              executor_factory: Callable[[], Any] = make_executor) -> int:
@@ -407,6 +438,7 @@ def run_node(factory: Callable[[], Node], args: Optional[list[str]] = None,
         return 2
     try:
         executor.add_node(node)
+        _schedule(node)
         profile_dir = os.environ.get(PROFILE_ENV)
         if profile_dir:
             # Where the time goes per node (make bench, issue "performance").

@@ -83,7 +83,8 @@ from quad_common.conversions import (InvalidMessage, clock_msg, force_from_msg,
                                      payload_flow_from_msg, rotor_speeds_msg, stamp_to_ns,
                                      wrench_command_from_msg, wrench_msg)
 from quad_common.lockstep import Arrival, InputRule, OutOfOrderEvent, TickGate, out_of_order
-from quad_common.node_base import MODES, STEADY_CLOCK, ThrottledLog, run_node
+from quad_common.node_base import (MODES, STEADY_CLOCK, ThrottledLog, declare_realtime_priority,
+                                   run_node)
 from quad_common.params import declare, reject_unknown_overrides
 from quad_common.qos import CLOCK_QOS, EVENT_QOS, LATCHED_QOS, STREAM_QOS
 from quad_common.readiness import LinkCheck, parse_subscriber_counts, ready_topic_of
@@ -105,6 +106,7 @@ class QuadSimNode(Node):
         config_dir = declare(self, 'config_dir', '',
                              'directory with vehicle.yaml and schedule.yaml; '
                              'empty = $QUAD_CONFIG_DIR or the installed copy')
+        declare_realtime_priority(self)
         vehicle = load_vehicle(f'{config_dir}/vehicle.yaml' if config_dir else None)
         self.schedule = load_schedule(f'{config_dir}/schedule.yaml' if config_dir else None)
         payload_kg = declare(self, 'initial_payload_kg', vehicle.max_payload_kg,

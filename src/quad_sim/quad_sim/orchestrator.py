@@ -2,7 +2,7 @@
 
     run_scenario NAME [--controller fo_ib|pid] [--compare] [--mode lockstep|realtime]
                  [--duration S] [--out DIR] [--estimator lyapunov|kalman] [--no-report]
-                 [--restart-on-failure] [--silence-timeout S]
+                 [--restart-on-failure] [--silence-timeout S] [--rt-priority P]
 
 What a run does (there is no ``launch`` here, so this is the launch file):
 
@@ -57,6 +57,14 @@ failure in lockstep: the start barrier waited for its whole program, which
 was delivered before tick 0; the run notes it and flies on. (A restarted
 position controller then gets no setpoints again and holds where it is.)
 Exit 0 only if the run completed.
+
+Realtime scheduling. ``--rt-priority P`` (realtime mode only) puts every
+thread of the simulator and the attitude controller (500 Hz) under SCHED_FIFO
+priority P and the position controller and estimator (100 Hz) at P - 1
+(rate-monotonic; :mod:`quad_common.scheduling`), so that a loop that wakes
+preempts the recorder, anything else on the machine and the slower loops; where the
+user may not do that, each node logs why and flies on under the normal
+scheduler.
 """
 
 from __future__ import annotations
@@ -172,13 +180,22 @@ def _ready_params(outputs: dict[str, int]) -> dict:
 
 
 def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: float,
-             bag_dir: Path, estimator: str, watched: bool = True) -> list[NodePlan]:
+             bag_dir: Path, estimator: str, watched: bool = True,
+             rt_priority: int = 0) -> list[NodePlan]:
     """The processes of one run, in start order (recorder first).
 
     ``watched``: the orchestrator subscribes the nodes' heartbeats (the
-    readiness counts include it).
+    readiness counts include it). ``rt_priority`` (realtime mode): the
+    SCHED_FIFO priority of the 500 Hz simulator and attitude controller;
+    the 100 Hz position controller and estimator get one less (rate-monotonic
+    order: the shorter period preempts the longer). 0 = the normal
+    scheduler (:mod:`quad_common.scheduling`). The recorder and the player,
+    which nothing waits for, stay under the normal scheduler.
     """
     common = {'mode': mode, 'config_dir': str(config_dir())}
+    # Put after **common: only the nodes with a control period get it.
+    fast = {'realtime.priority': rt_priority} if rt_priority else {}
+    slow = {'realtime.priority': max(1, rt_priority - 1)} if rt_priority else {}
     wires = wiring(controller_set, estimator, watched)
     ticked = sorted(wires)
     peers = [*ticked, 'scenario_player', 'bag_recorder']
@@ -198,14 +215,14 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
         # The recorder, and on /clock the orchestrator's watcher besides.
         'start_barrier.subscribers': [f'{topic}={2 if topic == topics.CLOCK else 1}'
                                       for topic in SIM_RECORDED],
-        'start_barrier.scenario_player': True}))
+        'start_barrier.scenario_player': True, **fast}))
     set_file = ('--ros-args', '--params-file', str(params_file(controller_set)))
     if controller_set == 'fo_ib':
         plans.append(NodePlan('mass_estimator', 'mass_estimator', 'mass_estimator_node',
                               params={**common, 'method': estimator,
-                                      **_ready_params(wires['mass_estimator'])},
+                                      **_ready_params(wires['mass_estimator']), **slow},
                               args=set_file))
-    position_params = {**common, **_ready_params(wires['position_controller'])}
+    position_params = {**common, **_ready_params(wires['position_controller']), **slow}
     if controller_set == 'pid':
         # The PID baseline flies with the mass it was told at take-off.
         position_params['nominal_mass_kg'] = scenario.initial_mass_kg
@@ -215,7 +232,7 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
                           'attitude_controller_node',
                           params={**common, **_ready_params(wires['attitude_controller']),
                                   # Failsafe hover thrust until (pid: without) an m_hat.
-                                  'nominal_mass_kg': scenario.initial_mass_kg},
+                                  'nominal_mass_kg': scenario.initial_mass_kg, **fast},
                           args=set_file))
     plans.append(NodePlan('scenario_player', 'quad_sim', 'scenario_player',
                           params={**common, 'scenario': scenario.source,
@@ -471,7 +488,7 @@ RESTART_GRACE_S = 20.0
 
 def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, out_dir: Path,
         estimator: str = 'lyapunov', stream=sys.stdout,
-        supervision: Supervision = Supervision()) -> dict:
+        supervision: Supervision = Supervision(), rt_priority: int = 0) -> dict:
     """Run one scenario with one controller set; return the node summaries.
 
     Raises RunFailed if a node died or stopped answering (and was not
@@ -486,7 +503,7 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
     schedule = load_schedule()
     watched = supervision.silence_timeout_s > 0
     plans = {plan.name: plan for plan in plan_run(scenario, controller_set, mode, duration_s,
-                                                  bag_dir, estimator, watched)}
+                                                  bag_dir, estimator, watched, rt_priority)}
     every_ticks = {'quad_sim': 1, 'attitude_controller': schedule.attitude_every_ticks,
                    'position_controller': schedule.position_every_ticks,
                    'mass_estimator': schedule.estimator_every_ticks}
@@ -636,7 +653,7 @@ def run(args: argparse.Namespace, stream=sys.stdout) -> int:
     for controller_set in sets:
         out_dir = out_root / controller_set if args.compare else out_root
         summary = fly(scenario, controller_set, args.mode, duration_s, out_dir,
-                      args.estimator, stream, supervision)
+                      args.estimator, stream, supervision, args.rt_priority)
         missed = _print_summary(summary, stream)
         stream.write(f'  missed deadlines: {missed}; bag: {out_dir / "bag"}\n')
         if not args.no_report:
@@ -676,6 +693,11 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--restart-on-failure', action='store_true',
                         help='restart a controller or the estimator that died or stopped '
                         f'answering (at most {MAX_RESTARTS} times each) and fly on')
+    parser.add_argument('--rt-priority', type=int, default=0, metavar='P',
+                        help='realtime mode: run the 500 Hz simulator and attitude controller '
+                        'under SCHED_FIFO priority P, the 100 Hz position controller and '
+                        'estimator at P - 1 (1-99; needs root, CAP_SYS_NICE or `ulimit -r`; '
+                        'default 0 = the normal scheduler)')
     parser.add_argument('--silence-timeout', type=float, default=SILENCE_TIMEOUT_S,
                         metavar='S', help='wall seconds without output after which a node '
                         f'counts as dead (default {SILENCE_TIMEOUT_S:g}; 0 = no check)')
@@ -684,6 +706,11 @@ def main(argv: Optional[list[str]] = None) -> int:
         parser.error('--duration must be > 0')
     if args.silence_timeout < 0:
         parser.error('--silence-timeout must be >= 0')
+    if not 0 <= args.rt_priority <= 99:
+        parser.error('--rt-priority must be in [0, 99]')
+    if args.rt_priority and args.mode != 'realtime':
+        parser.error('--rt-priority applies to --mode realtime only (lockstep waits for '
+                     'messages, not for the clock)')
     try:
         return run(args)
     except ConfigError as exc:
