@@ -12,7 +12,7 @@ PACKAGES := $(wildcard src/*/package.xml)
 SOURCES := $(shell find src config -type f \( -name '*.py' -o -name '*.xml' -o -name '*.cfg' -o -name '*.yaml' \) -not -path '*/__pycache__/*')
 BUILD_STAMP := install/.built
 
-.PHONY: setup build test unit-test system-test run bench bench-deps soak clean
+.PHONY: setup build test unit-test system-test run bench bench-deps bench-tuning soak clean
 
 setup: $(BUILD_STAMP)
 
@@ -74,6 +74,12 @@ bench: $(BUILD_STAMP) $(BENCH_STAMP)
 soak: $(BUILD_STAMP)
 	@mkdir -p bench/results
 	$(ENV) python bench/bench_soak.py --duration 600 --json bench/results/soak.json
+
+# Issue #8 item 5: the wall time of the full `tune_gains --algorithm all` (default
+# budget; about 10-20 min); the next `make bench` quotes bench/results/tuning_full.json.
+bench-tuning: $(BUILD_STAMP)
+	@mkdir -p bench/results
+	$(ENV) python bench/bench_tuning.py --full-only --json bench/results/tuning_full.json
 
 clean:
 	rm -rf build install log $(BENCH_SITE)

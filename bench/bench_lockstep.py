@@ -15,8 +15,12 @@
    batching sleep),
    publishing (serialization + DDS write), building message objects, and in
    the node's own Python code (callbacks, control math).
-3. The physical floor: round-trip time of one message between two rclpy
-   processes here (``bench/roundtrip.py``).
+3. CPU per tick: each process's CPU time (``/proc``, all threads) while the
+   best EventsExecutor run ticked, per tick, and what that allows on this
+   machine's cores even if the chain never waited (the CPU bound).
+4. The physical floor: round-trip time of one message between two rclpy
+   processes here, and the CPU one delivery costs at 500 Hz
+   (``bench/roundtrip.py``, ``--stream 500``).
 
 Usage::
 
@@ -28,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pstats
 import subprocess
 import sys
@@ -51,9 +56,11 @@ def rtf_run(name: str, duration_s: float, executor: str, root: Path, tag: str,
         raise SystemExit(f'bench_lockstep: run_scenario failed (exit {run.returncode})')
     sim = run.summaries['quad_sim']
     missed = sum(int(s.get('missed_deadlines', 0)) for s in run.summaries.values())
+    ticks_per_s = sim['ticks'] / sim['wall_ticking_s']
     return {'rtf': duration_s / sim['wall_ticking_s'], 'rtf_with_startup': duration_s / run.wall_s,
-            'ticks_per_s': sim['ticks'] / sim['wall_ticking_s'], 'missed_deadlines': missed,
-            'wall_s': run.wall_s}
+            'ticks_per_s': ticks_per_s, 'missed_deadlines': missed,
+            'wall_s': run.wall_s, 'cpu_cores': run.cpu_cores,
+            'cpu_ms_per_tick': {n: 1e3 * c / ticks_per_s for n, c in run.cpu_cores.items()}}
 
 
 def classify(profile_path: Path) -> dict:
@@ -121,8 +128,22 @@ def main(argv=None) -> int:
                                                for k in CATEGORIES) + f'{c["total"]:>9.1f}')
         result['profile'] = shares
 
-    floor = subprocess.run([sys.executable, str(Path(__file__).with_name('roundtrip.py')),
-                            '--json'], capture_output=True, text=True, check=True)
+    ev = best['events']
+    total_ms = sum(ev['cpu_ms_per_tick'].values())
+    cores = len(os.sched_getaffinity(0))
+    result['cpu_ms_per_tick_total'] = total_ms
+    result['cpu_bound_rtf'] = cores * 2.0 / total_ms
+    print(f'\nCPU per tick while ticking (best EventsExecutor run, /proc CPU time of each '
+          f'process, user + system, all threads):')
+    for name, ms in sorted(ev['cpu_ms_per_tick'].items(), key=lambda kv: -kv[1]):
+        print(f'  {name:<22}{ms:6.3f} ms/tick  ({ev["cpu_cores"][name]:.2f} cores)')
+    print(f'  {"all processes":<22}{total_ms:6.3f} ms/tick -> on {cores} cores at most '
+          f'{cores / total_ms * 1e3:.0f} ticks/s = RTF {result["cpu_bound_rtf"]:.2f} '
+          f'even if the chain never waited')
+
+    roundtrip = Path(__file__).with_name('roundtrip.py')
+    floor = subprocess.run([sys.executable, str(roundtrip), '--json'], capture_output=True,
+                           text=True, check=True)
     result['roundtrip'] = json.loads(floor.stdout.strip().splitlines()[-1])
     rt = result['roundtrip']
     print(f'\nphysical floor: Float64 round trip between two rclpy processes '
@@ -130,6 +151,13 @@ def main(argv=None) -> int:
           f'over {rt["samples"]} -> at most {1e6 / rt["median_us"]:.0f} ticks/s for a chain '
           f'of one round trip per tick (RTF {2000 / rt["median_us"]:.1f} at '
           f'2 ms ticks)')
+    stream = subprocess.run([sys.executable, str(roundtrip), '--stream', '500', '--json'],
+                            capture_output=True, text=True, check=True)
+    result['stream'] = st = json.loads(stream.stdout.strip().splitlines()[-1])
+    print(f'one delivery: a reliable odometry stream at 500 Hz between two rclpy processes '
+          f'costs the reader {st["reader_cpu_us"]:.0f} us and the writer '
+          f'{st["writer_cpu_us"]:.0f} us of CPU per message (all threads; every sample '
+          f'wakes a sleeping process)')
     if args.json:
         args.json.write_text(json.dumps(result, indent=1))
     return 0

@@ -1,8 +1,12 @@
 #!/usr/bin/env python3
 """Benchmark: realtime mode, the attitude loop's period jitter and latency (not a test).
 
-One ``run_scenario SCENARIO --mode realtime --duration 60`` (every node its
-own process on wall-clock timers, the recorder on, receive-time logging).
+Two ``run_scenario SCENARIO --mode realtime --duration 60`` in one
+invocation (every node its own process on wall-clock timers, the recorder
+on): first under the normal scheduler (the baseline), then with
+``--rt-priority 50`` (the simulator, controllers and estimator under
+SCHED_FIFO, :mod:`quad_common.scheduling`; where that is not permitted the
+nodes say so and the second run is marked "NOT APPLIED").
 From the bag (the attitude node stamps each ``/quad/wrench_cmd`` with the
 wall time its 500 Hz timer fired; the recorder stores each message's DDS
 source timestamp as ``publish_time`` and its reception as ``log_time``):
@@ -20,7 +24,8 @@ source timestamp as ``publish_time`` and its reception as ``log_time``):
 
 Usage::
 
-    . scripts/env.sh && python bench/bench_realtime.py [SCENARIO] [--duration S] [--json F]
+    . scripts/env.sh && python bench/bench_realtime.py [SCENARIO] [--duration S]
+                                                       [--rt-priority P] [--json F]
 """
 
 from __future__ import annotations
@@ -88,39 +93,68 @@ def analyse(bag_dir: Path) -> dict:
             'odom_transport_ms': percentiles(transport_ms)}
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('scenario', nargs='?', default='constant_mass')
-    parser.add_argument('--duration', type=float, default=60.0, help='wall/sim s')
-    parser.add_argument('--json', type=Path, help='write the figures here')
-    args = parser.parse_args(argv)
+def fly_and_analyse(scenario: str, duration_s: float, rt_priority: int) -> dict:
+    """One realtime run (``--rt-priority`` when > 0) and its figures."""
+    extra = ('--rt-priority', str(rt_priority)) if rt_priority else ()
     with tempfile.TemporaryDirectory(prefix='quad_realtime_') as tmp:
-        run = benchlib.run_scenario(args.scenario, Path(tmp) / 'run', args.duration,
-                                    mode='realtime', sample_period_s=1.0)
+        run = benchlib.run_scenario(scenario, Path(tmp) / 'run', duration_s, mode='realtime',
+                                    sample_period_s=1.0, extra_args=extra)
         if run.returncode != 0:
             print(run.stdout[-3000:], file=sys.stderr)
             raise SystemExit(f'bench_realtime: run_scenario failed (exit {run.returncode})')
         result = analyse(Path(tmp) / 'run' / 'bag')
+        logs = ''.join(log.read_text(errors='replace')
+                       for log in (Path(tmp) / 'run' / 'logs').glob('*.log'))
+    result['rt_priority'] = rt_priority
+    # A node that may not use SCHED_FIFO says so and runs on: the run then
+    # measured the normal scheduler, and the table says it.
+    result['sched_fifo'] = bool(rt_priority) and 'threads under SCHED_FIFO' in logs \
+        and 'running under the normal scheduler' not in logs
     result['node_missed_deadlines'] = {n: s.get('missed_deadlines') for n, s in
                                        run.summaries.items() if 'missed_deadlines' in s}
     result['attitude_ticks'] = run.summaries.get('attitude_controller', {}).get('ticks')
-    print(f'{args.scenario}, realtime, {args.duration:g} s: {result["wrench_messages"]} wrench '
-          f'commands over {result["span_s"]:.1f} s (expected {result["expected_ticks"]} at '
-          f'500 Hz)')
+    return result
+
+
+def print_result(scenario: str, duration_s: float, label: str, result: dict) -> None:
+    print(f'{scenario}, realtime, {duration_s:g} s, {label}: {result["wrench_messages"]} '
+          f'wrench commands over {result["span_s"]:.1f} s (expected '
+          f'{result["expected_ticks"]} at 500 Hz)')
     print(f'window: while the simulator published and the attitude loop commanded (the '
           f'loop started {result["controller_start_delay_s"]:.1f} s after the simulator; '
           f'the simulator\'s timer kept {result["simulator_realtime_factor"]:.2f}x real time)')
     print(f'{"":36s}{"p50 ms":>9s}{"p99 ms":>9s}{"max ms":>9s}')
-    for key, label in (('jitter_ms', 'attitude period jitter |dt - 2 ms|'),
-                       ('compute_latency_ms', 'tick -> command sent'),
-                       ('state_to_command_ms', 'state sent -> command sent'),
-                       ('odom_transport_ms', 'odometry sent -> recorder received')):
+    for key, name in (('jitter_ms', 'attitude period jitter |dt - 2 ms|'),
+                      ('compute_latency_ms', 'tick -> command sent'),
+                      ('state_to_command_ms', 'state sent -> command sent'),
+                      ('odom_transport_ms', 'odometry sent -> recorder received')):
         p = result[key]
-        print(f'{label:36s}{p["p50"]:9.3f}{p["p99"]:9.3f}{p["max"]:9.3f}')
+        print(f'{name:36s}{p["p50"]:9.3f}{p["p99"]:9.3f}{p["max"]:9.3f}')
     print(f'missed deadlines: {result["missed_periods"]} periods > 2 ticks; nodes: '
-          f'{result["node_missed_deadlines"]}')
+          f'{result["node_missed_deadlines"]}\n')
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('scenario', nargs='?', default='constant_mass')
+    parser.add_argument('--duration', type=float, default=60.0, help='wall/sim s per run')
+    parser.add_argument('--rt-priority', type=int, default=50,
+                        help='SCHED_FIFO priority of the second run (0: only the first)')
+    parser.add_argument('--json', type=Path, help='write the figures here')
+    args = parser.parse_args(argv)
+    results = {'normal': fly_and_analyse(args.scenario, args.duration, 0)}
+    print_result(args.scenario, args.duration, 'normal scheduler', results['normal'])
+    if args.rt_priority:
+        fifo = fly_and_analyse(args.scenario, args.duration, args.rt_priority)
+        results['fifo'] = fifo
+        label = (f'--rt-priority {args.rt_priority} (SCHED_FIFO)' if fifo['sched_fifo'] else
+                 f'--rt-priority {args.rt_priority} NOT APPLIED (not permitted here: '
+                 'normal scheduler)')
+        print_result(args.scenario, args.duration, label, fifo)
+        ratio = results['normal']['jitter_ms']['p99'] / fifo['jitter_ms']['p99']
+        print(f'p99 jitter, normal / SCHED_FIFO: {ratio:.1f}x')
     if args.json:
-        args.json.write_text(json.dumps(result, indent=1))
+        args.json.write_text(json.dumps(results, indent=1))
     return 0
 
 

@@ -14,17 +14,23 @@
 
 2. Wall time of the full comparison ``tune_gains --algorithm all`` at the
    default budget and runs (both controllers), in worker processes
-   (``--jobs``, default the number of CPUs), unless ``--skip-full``.
+   (``--jobs``, default the number of CPUs), unless ``--skip-full``;
+   ``--full-only`` runs just this (``make bench-tuning``, about 10-20 min),
+   and ``--json F`` writes its wall time, the command and the date to F
+   (``bench/results/tuning_full.json``, which ``make bench`` quotes).
 
 Usage::
 
     . scripts/env.sh && python bench/bench_tuning.py [--population N] [--scalar N]
-                                                     [--skip-full] [--jobs J]
+                                                     [--skip-full | --full-only]
+                                                     [--jobs J] [--json F]
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
+import json
 import os
 import platform
 import subprocess
@@ -78,8 +84,8 @@ def bench_objective(controller: str, population: int, n_scalar: int) -> dict:
             'scalar': n_scalar / t_scalar}
 
 
-def bench_full(jobs: int | None) -> float:
-    """Wall time of ``tune_gains --algorithm all`` at the default budget, s."""
+def bench_full(jobs: int | None) -> dict:
+    """Wall time of ``tune_gains --algorithm all`` at the default budget: the figures."""
     with tempfile.TemporaryDirectory() as out:
         cmd = [sys.executable, '-m', 'quad_sim.tuning.cli', '--algorithm', 'all', '--out', out]
         if jobs:
@@ -88,11 +94,16 @@ def bench_full(jobs: int | None) -> float:
         env['PYTHONPATH'] = os.pathsep.join(
             [p for p in sys.path if p.startswith(str(_ROOT))] + [env.get('PYTHONPATH', '')])
         print(f'\nfull comparison: {" ".join(cmd[1:])}')
+        load_at_start = os.getloadavg()[0]
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
         elapsed = time.perf_counter() - t0
     print(f'  wall time {elapsed:.1f} s ({elapsed / 60:.1f} min) on {os.cpu_count()} CPUs')
-    return elapsed
+    shown = ['tune_gains', *cmd[3:]]
+    shown[shown.index('--out') + 1] = 'DIR'
+    return {'command': ' '.join(shown), 'wall_s': elapsed, 'jobs': jobs or os.cpu_count(),
+            'cpus': os.cpu_count(), 'load_average_at_start': load_at_start,
+            'finished': datetime.datetime.now(datetime.timezone.utc).isoformat()}
 
 
 def main(argv=None) -> int:
@@ -102,14 +113,23 @@ def main(argv=None) -> int:
                         help='candidates for the (slow) scalar-reference loop')
     parser.add_argument('--skip-full', action='store_true',
                         help='skip the tune_gains --algorithm all timing')
+    parser.add_argument('--full-only', action='store_true',
+                        help='only the tune_gains --algorithm all timing')
     parser.add_argument('--jobs', type=int, default=None, help='tune_gains --jobs')
+    parser.add_argument('--json', type=Path, help='write the full timing here')
     args = parser.parse_args(argv)
+    if args.skip_full and args.full_only:
+        parser.error('--skip-full and --full-only exclude each other')
     print(f'python {platform.python_version()}, numpy {np.__version__}, '
           f'{platform.machine()}, {os.cpu_count()} CPUs')
-    for controller in ('fopid', 'pid'):
-        bench_objective(controller, args.population, args.scalar)
+    if not args.full_only:
+        for controller in ('fopid', 'pid'):
+            bench_objective(controller, args.population, args.scalar)
     if not args.skip_full:
-        bench_full(args.jobs)
+        full = bench_full(args.jobs)
+        if args.json:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(full, indent=1) + '\n')
     return 0
 
 

@@ -75,6 +75,9 @@ class ScenarioRun:
     ``rss_start_mib`` is each node's RSS at the first sample taken once the
     simulator is ticking (start-up done); ``rss_end_mib`` the last sample
     before the simulator exited; ``rss_max_mib`` the largest sample.
+    ``cpu_cores`` is each process's CPU time (user + system) between those
+    two samples divided by the wall time between them: the cores it kept
+    busy while the run ticked (``run_scenario`` itself included).
     """
 
     out_dir: Path
@@ -85,6 +88,7 @@ class ScenarioRun:
     rss_end_mib: dict = field(default_factory=dict)
     rss_max_mib: dict = field(default_factory=dict)
     stdout: str = ''
+    cpu_cores: dict = field(default_factory=dict)
 
 
 def _ticking(out_dir: Path) -> bool:
@@ -111,6 +115,7 @@ def run_scenario(name: str, out_dir: Path, duration_s: float, controller: str = 
                             env=full_env)
     pids: dict = {}
     rss_start, rss_end, rss_max = {}, {}, {}
+    cpu_start, cpu_end = {}, {}     # name -> (wall s, CPU s)
     pids_file = out_dir / 'pids.json'
     while proc.poll() is None:
         time.sleep(sample_period_s)
@@ -125,10 +130,15 @@ def run_scenario(name: str, out_dir: Path, duration_s: float, controller: str = 
         if not sim_alive:
             continue
         sample = {n: rss_mib(p) for n, p in pids.items()}
+        now = time.perf_counter()
+        cpu = {n: cpu_s(p) for n, p in {**pids, 'run_scenario': proc.pid}.items()}
+        cpu = {n: (now, v) for n, v in cpu.items() if v is not None}
         if not rss_start and _ticking(out_dir):
             rss_start = {n: v for n, v in sample.items() if v is not None}
+            cpu_start = cpu
         if rss_start:
             rss_end = {n: v for n, v in sample.items() if v is not None}
+            cpu_end = cpu
             for n, v in rss_end.items():
                 rss_max[n] = max(v, rss_max.get(n, 0.0))
     stdout = proc.stdout.read() if proc.stdout else ''
@@ -138,8 +148,10 @@ def run_scenario(name: str, out_dir: Path, duration_s: float, controller: str = 
         for line in log.read_text(errors='replace').splitlines():
             if line.startswith('QUAD_SUMMARY '):
                 summaries[log.stem] = json.loads(line.split(' ', 1)[1])
+    cpu_cores = {n: (cpu_end[n][1] - cpu_start[n][1]) / (cpu_end[n][0] - cpu_start[n][0])
+                 for n in cpu_start if n in cpu_end and cpu_end[n][0] > cpu_start[n][0]}
     return ScenarioRun(out_dir, wall_s, proc.returncode, summaries, rss_start, rss_end,
-                       rss_max, stdout)
+                       rss_max, stdout, cpu_cores)
 
 
 def _stamp_ns(data: bytes) -> int:

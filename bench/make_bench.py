@@ -5,8 +5,10 @@ Each benchmark runs as its own process (the commands are written into the
 page verbatim), prints its table (kept in the page) and, where it has one,
 writes its figures as JSON for the summary table. Every figure is a ratio
 against a baseline measured in the same invocation. The soak benchmark
-(``make soak``, ~20 min) is not re-run here: its last result,
-``bench/results/soak.json``, is included with its date. The figures of a
+(``make soak``, ~20 min) and the full tuning comparison (``make
+bench-tuning``, 10-20 min) are not re-run here: their last results,
+``bench/results/soak.json`` and ``bench/results/tuning_full.json``, are
+included with their dates. The figures of a
 full run are kept in ``bench/results/bench.json``; ``--doc-only`` rewrites
 the page from them (e.g. after a new soak run) without running anything.
 
@@ -36,10 +38,7 @@ BENCH_SITE = ROOT / '.bench-site'
 SOAK_JSON = ROOT / 'bench' / 'results' / 'soak.json'
 LAST_RUN = ROOT / 'bench' / 'results' / 'bench.json'   # every figure of the last full run
 DOC = ROOT / 'docs' / 'benchmarks.md'
-TUNING_README = 'src/quad_sim/quad_sim/tuning/README.md'
-# The documented `tune_gains --algorithm all --budget 4000 --runs 1 --seed 1` run
-# (src/quad_sim/quad_sim/tuning/README.md, "Shipped gains"): per-algorithm wall s.
-TUNING_DOCUMENTED_WALL_S = {'FOPID': (108, 86, 88, 109, 80, 80), 'PID': (87, 69, 76, 95, 68, 75)}
+TUNING_FULL_JSON = ROOT / 'bench' / 'results' / 'tuning_full.json'   # make bench-tuning
 
 
 def run(label: str, args: list[str], json_path: Path | None, bench_site: bool = False) -> dict:
@@ -91,18 +90,28 @@ def summary_rows(r: dict) -> list[tuple]:
     rows.append(('one message round trip between 2 rclpy processes (us, median)',
                  _f(rt_floor['median_us']), '2,000 us tick', f'{rt_floor["median_us"] / 2000:.2f}'
                  ' of a tick', 'floor of the lockstep chain'))
-    rt = r['realtime']['figures']
-    j = rt['jitter_ms']
-    rows.append(('realtime: attitude period jitter p50 / p99 / max (ms)',
-                 f'{j["p50"]:.3f} / {j["p99"]:.3f} / {j["max"]:.2f}', '2 ms period',
-                 f'p99 = {j["p99"] / 2:.2f} period', 'p99 < 1 ms'))
-    s2c = rt['state_to_command_ms']
-    rows.append(('realtime: state-to-command latency p50 / p99 (ms)',
-                 f'{s2c["p50"]:.3f} / {s2c["p99"]:.3f}', '2 ms period',
-                 f'{s2c["p50"] / 2:.2f} period', ''))
-    rows.append(('realtime: missed deadlines (periods > 2 ticks; node counts)',
-                 f'{rt["missed_periods"]} of {rt["wrench_messages"]}; '
-                 f'{sum(v or 0 for v in rt["node_missed_deadlines"].values())}', '-', '-', '0'))
+    rts = r['realtime']['figures']
+    for key, name in (('normal', 'normal scheduler'), ('fifo', '--rt-priority 50 (SCHED_FIFO)')):
+        rt = rts.get(key)
+        if rt is None:
+            continue
+        if key == 'fifo' and not rt['sched_fifo']:
+            name = '--rt-priority 50 NOT APPLIED (not permitted)'
+        j = rt['jitter_ms']
+        base = rts['normal']['jitter_ms']['p99']
+        rows.append((f'realtime, {name}: attitude period jitter p50 / p99 / max (ms)',
+                     f'{j["p50"]:.3f} / {j["p99"]:.3f} / {j["max"]:.2f}',
+                     '2 ms period' if key == 'normal' else f'normal scheduler p99 {base:.3f}',
+                     f'p99 = {j["p99"] / 2:.2f} period' if key == 'normal'
+                     else f'p99 {base / j["p99"]:.1f}x lower', 'p99 < 1 ms'))
+        s2c = rt['state_to_command_ms']
+        rows.append((f'realtime, {name}: state-to-command latency p50 / p99 (ms)',
+                     f'{s2c["p50"]:.3f} / {s2c["p99"]:.3f}', '2 ms period',
+                     f'{s2c["p50"] / 2:.2f} period', ''))
+        rows.append((f'realtime, {name}: missed deadlines (periods > 2 ticks; node counts)',
+                     f'{rt["missed_periods"]} of {rt["wrench_messages"]}; '
+                     f'{sum(v or 0 for v in rt["node_missed_deadlines"].values())}', '-', '-',
+                     '0'))
     c = {row['stage']: row for row in r['controllers']['figures']}
     fo = c['attitude stage: FOPI/FOPD cascade (Oustaloup)']
     pid = c['attitude stage: cascade PID']
@@ -148,6 +157,22 @@ def parse_tuning(stdout: str) -> dict:
         elif text.startswith('loop, batched code'):
             out.setdefault(section, {})['loop'] = float(text.split('call', 1)[1].split('/s')[0])
     return out
+
+
+def tuning_full_sentence() -> str:
+    """The full ``tune_gains --algorithm all`` timing of ``make bench-tuning``, if run."""
+    if not TUNING_FULL_JSON.exists():
+        return ('Tuning, the full comparison: not timed yet. `make bench-tuning` (about 10-20 '
+                'min) writes `bench/results/tuning_full.json`, which the next `make bench` '
+                'quotes here.')
+    t = json.loads(TUNING_FULL_JSON.read_text())
+    return (f'Tuning, the full comparison (not re-run by `make bench`): `{t["command"]}` '
+            f'(default budget and runs from `config/tuning.yaml`, both controllers, '
+            f'{t["jobs"]} worker processes on {t["cpus"]} CPUs) took **{t["wall_s"]:.0f} s '
+            f'({t["wall_s"] / 60:.1f} min)** of wall time, measured by `make bench-tuning` '
+            f'(`python bench/bench_tuning.py --full-only --json {TUNING_FULL_JSON.relative_to(ROOT)}`) '
+            f'on {t["finished"][:16].replace("T", " ")} UTC, load average '
+            f'{t["load_average_at_start"]:.2f} at its start.')
 
 
 def soak_section() -> str:
@@ -214,13 +239,7 @@ def write_doc(results: dict, facts: dict, started: datetime.datetime, total_s: f
         '|---|---|---|---|---|',
     ]
     out += [f'| {a} | {b} | {c} | {d} | {e} |' for a, b, c, d, e in rows]
-    out += ['', 'Tuning, the full comparison: not re-run by `make bench` (about 17 min); '
-            f'the documented run in `{TUNING_README}` (`tune_gains --algorithm all --budget '
-            '4000 --runs 1 --seed 1`) took '
-            + ', '.join(f'{k} {sum(v)} s' for k, v in TUNING_DOCUMENTED_WALL_S.items())
-            + f' = {sum(sum(v) for v in TUNING_DOCUMENTED_WALL_S.values())} s in all (sum of '
-            'the per-algorithm wall times it reports). `python bench/bench_tuning.py` without '
-            '`--skip-full` times it again.', '']
+    out += ['', tuning_full_sentence(), '']
     out += ['## Details', '']
     for key in ('engine', 'controllers', 'attitude', 'lockstep', 'realtime', 'recorder',
                 'tuning'):

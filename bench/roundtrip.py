@@ -7,9 +7,15 @@ waits for an echo process to send it back on ``/bench/pong`` (reliable, depth
 the nodes), ``--samples`` times after ``--warmup`` round trips. Prints the
 median, p99 and max in microseconds; ``--json`` prints them as one JSON line.
 
+``--stream HZ`` measures instead what one message costs in CPU: an
+odometry stream at HZ from this process to a reader process, each side's
+CPU time (all threads) per message. It is what every delivery of a lockstep
+tick costs (the deliveries per tick times this, over the cores, bounds the
+ticks per second).
+
 Usage::
 
-    . scripts/env.sh && python bench/roundtrip.py [--samples N] [--json]
+    . scripts/env.sh && python bench/roundtrip.py [--samples N] [--stream HZ] [--json]
 """
 
 from __future__ import annotations
@@ -26,9 +32,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'src' / 'quad_common'))
 
 
-def _qos():
+def _qos(depth: int = 10):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def echo() -> int:
@@ -101,15 +107,112 @@ def ping(samples: int, warmup: int) -> dict:
             'max_us': rtts[-1]}
 
 
+def _cpu_s() -> float:
+    import resource
+    usage = resource.getrusage(resource.RUSAGE_SELF)     # every thread of the process
+    return usage.ru_utime + usage.ru_stime
+
+
+def stream_reader(count: int) -> int:
+    """Child of :func:`stream`: take ``count`` odometry messages, print CPU per message."""
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.experimental import EventsExecutor
+    rclpy.init()
+    node = rclpy.create_node('bench_stream_reader')
+    got = [0, 0.0]
+
+    def on_message(data):
+        if got[0] == 0:
+            got[1] = _cpu_s()
+        got[0] += 1
+
+    node.create_subscription(Odometry, '/bench/stream', on_message, _qos(500), raw=True)
+    executor = EventsExecutor()
+    executor.add_node(node)
+    deadline = time.monotonic() + 120.0
+    while got[0] < count and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)      # as the nodes spin
+    print(json.dumps({'messages': got[0] - 1,
+                      'cpu_us_per_message': (_cpu_s() - got[1]) / max(1, got[0] - 1) * 1e6}),
+          flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def stream(rate_hz: float, count: int) -> dict:
+    """CPU per message of one reliable /quad/odom-sized stream at ``rate_hz`` (a tick's hop).
+
+    The writer publishes serialized ``nav_msgs/Odometry`` at a steady rate to
+    one reader process (raw subscription, EventsExecutor, as the nodes); each
+    side measures the CPU time of all its threads per message. At 500 Hz
+    each message finds the reader idle, as a lockstep hop does.
+    """
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+
+    from quad_common.isolation import DomainLease
+    lease = DomainLease()
+    child = subprocess.Popen([sys.executable, __file__, '--stream-reader', str(count)],
+                             env=lease.env(), stdout=subprocess.PIPE, text=True)
+    os.environ.update({k: v for k, v in lease.env().items()
+                       if k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+    rclpy.init()
+    node = rclpy.create_node('bench_stream_writer')
+    pub = node.create_publisher(Odometry, '/bench/stream', _qos(500))
+    data = serialize_message(Odometry())
+    try:
+        start = time.monotonic()
+        while pub.get_subscription_count() < 1:
+            time.sleep(0.05)
+            if time.monotonic() - start > 30.0:
+                raise SystemExit('roundtrip: the stream reader did not appear in 30 s')
+        time.sleep(1.0)     # the reader's side of the match too
+        period = 1.0 / rate_hz
+        cpu0, t0 = _cpu_s(), time.monotonic()
+        sent = 0
+        while child.poll() is None and sent < count + 5 * rate_hz:
+            pause = t0 + sent * period - time.monotonic()
+            if pause > 0:
+                time.sleep(pause)
+            pub.publish(data)
+            sent += 1
+        writer_cpu_us = (_cpu_s() - cpu0) / sent * 1e6
+        out, _ = child.communicate(timeout=30)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        if child.poll() is None:
+            child.kill()
+        lease.release()
+    reader = json.loads(out.strip().splitlines()[-1])
+    return {'rate_hz': rate_hz, 'messages': reader['messages'],
+            'reader_cpu_us': reader['cpu_us_per_message'], 'writer_cpu_us': writer_cpu_us}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--samples', type=int, default=2000)
     parser.add_argument('--warmup', type=int, default=200)
     parser.add_argument('--json', action='store_true', help='one JSON line')
+    parser.add_argument('--stream', type=float, metavar='HZ',
+                        help='instead: CPU per message of an odometry stream at HZ')
     parser.add_argument('--echo', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--stream-reader', type=int, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.echo:
         return echo()
+    if args.stream_reader:
+        return stream_reader(args.stream_reader)
+    if args.stream:
+        result = stream(args.stream, args.samples)
+        print(json.dumps(result) if args.json else
+              f'odometry stream at {result["rate_hz"]:g} Hz, 2 rclpy processes: reader '
+              f'{result["reader_cpu_us"]:.0f} us CPU per message, writer '
+              f'{result["writer_cpu_us"]:.0f} us per message ({result["messages"]} messages)')
+        return 0
     result = ping(args.samples, args.warmup)
     if args.json:
         print(json.dumps(result))
