@@ -131,7 +131,8 @@ class MassEstimatorNode(TickedNode):
             self.add_input('terms', Vector3Stamped, topics.POSITION_CTRL_ALTITUDE_TERMS,
                            altitude_terms_from_msg)
         else:
-            self.add_input('wrench', WrenchStamped, topics.WRENCH_CMD, self._parse_wrench)
+            self.add_input('wrench', WrenchStamped, topics.WRENCH_CMD, self._parse_wrench,
+                           on_accepted=self._keep_wrench)
         self.pub_mass = self.create_output(InertiaStamped, topics.MASS_ESTIMATE)
         self.pub_status = self.create_publisher(Vector3Stamped, STATUS_TOPIC, STREAM_QOS)
         self.get_logger().info(f'{self.method} mass estimate at {1.0 / dt_s:g} Hz from '
@@ -143,9 +144,11 @@ class MassEstimatorNode(TickedNode):
             self._odometry.add(stamp_ns, odometry)
 
     def _parse_wrench(self, msg: WrenchStamped):
-        stamp_ns, wrench = wrench_command_with_stamp_from_msg(msg, self.vehicle.max_thrust_n)
+        return wrench_command_with_stamp_from_msg(msg, self.vehicle.max_thrust_n)[1]
+
+    def _keep_wrench(self, stamp_ns: int, wrench) -> None:
+        # Only commands the input path accepted (valid, in time order) reach the filter.
         self._wrenches.add(stamp_ns, wrench)
-        return wrench
 
     def _hand_over_wrenches(self, stamp_ns: int) -> None:
         """Give the stage every new command with the odometry of its stamp (None if unknown)."""

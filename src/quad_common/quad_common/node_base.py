@@ -115,6 +115,7 @@ class TickedNode(Node):
         self._newest_valid_ns: list[int] = []     # realtime: per input, for the order check
         self._input_index: dict[str, int] = {}
         self._input_subscriptions: dict[str, tuple[str, Any]] = {}
+        self._on_accepted: dict[str, Callable[[int, Any], None]] = {}
         self._outputs: dict[str, Any] = {}
         self._ready_timer = None
 
@@ -143,8 +144,16 @@ class TickedNode(Node):
                               self._realtime_tick, clock=STEADY_CLOCK)
 
     def add_input(self, name: str, msg_type, topic: str,
-                  parse: Callable[[Any], Any], qos=STREAM_QOS) -> None:
-        """Subscribe ``topic``; each message is parsed, validated and buffered."""
+                  parse: Callable[[Any], Any], qos=STREAM_QOS,
+                  on_accepted: Optional[Callable[[int, Any], None]] = None) -> None:
+        """Subscribe ``topic``; each message is parsed, validated and buffered.
+
+        ``on_accepted`` (stamp_ns, value) sees each message that was valid and
+        in time order (e.g. to keep a window of them); a refused one never.
+        """
+        if on_accepted is not None:
+            self._on_accepted[name] = on_accepted
+
         def callback(msg, name=name, topic=topic, parse=parse):
             self._on_input(name, topic, parse, msg)
         self._input_subscriptions[name] = (
@@ -163,10 +172,13 @@ class TickedNode(Node):
         The 500 Hz odometry is the one message every node reads every tick;
         :mod:`quad_common.cdr` decodes the fields used ~10x faster than
         rclpy's deserialisation (the numbers are the same). ``on_odometry``
-        (stamp_ns, odometry) sees each valid message, e.g. to keep a window.
+        (stamp_ns, odometry) sees each valid message in time order, e.g. to
+        keep a window.
         """
         from nav_msgs.msg import Odometry
 
+        if on_odometry is not None:
+            self._on_accepted[name] = on_odometry
         tick_ns = self.schedule.tick_ns
         every = self._gate.every_ticks if self._gate is not None else 1
         # Odometry of ticks this node does not compute at is not needed, unless
@@ -188,9 +200,6 @@ class TickedNode(Node):
                     stamp_ns, value = stamp_ns_of(data), None
                 except CdrError:
                     return          # not even a header: nothing to answer
-            else:
-                if on_odometry is not None:
-                    on_odometry(stamp_ns, value)
             self._offer(name, stamp_ns, value)
         self._input_subscriptions[name] = (topics.ODOM, self.create_subscription(
             Odometry, topics.ODOM, callback, STREAM_QOS, raw=True))
@@ -219,7 +228,9 @@ class TickedNode(Node):
             arrival = self._gate.offer(name, stamp_ns, value, time.monotonic())
             if arrival is Arrival.OUT_OF_ORDER:
                 self._reject_out_of_order(topic, stamp_ns, self._gate.last_released_tick)
-            elif arrival is Arrival.LATE:
+            elif value is not None and name in self._on_accepted:
+                self._on_accepted[name](stamp_ns, value)
+            if arrival is Arrival.LATE:
                 self.throttled.warn(f'late:{topic}', (
                     f'late message on {self.resolve_topic_name(topic)}: header.stamp is '
                     f'{stamp_ns * 1e-9:.6f} s, after its tick was released at a missed '
@@ -232,6 +243,8 @@ class TickedNode(Node):
                 return
             self._newest_valid_ns[i] = stamp_ns
             self._last_valid[i] = value
+            if name in self._on_accepted:
+                self._on_accepted[name](stamp_ns, value)
 
     def _reject_out_of_order(self, topic: str, stamp_ns: int, released_tick: Optional[int],
                              newest_ns: Optional[int] = None) -> None:
