@@ -44,7 +44,8 @@ from quad_common import topics
 from quad_common.config import ConfigError, load_vehicle
 from quad_common.conversions import (payload_drop_msg, payload_flow_msg, pose_setpoint_msg,
                                      trajectory_setpoint_msg, wrench_msg)
-from quad_common.node_base import MODES, STEADY_CLOCK, run_node, spin_until_stopped
+from quad_common.node_base import (MODES, STEADY_CLOCK, declare_realtime_priority, run_node,
+                                   spin_until_stopped)
 from quad_common.params import declare, reject_unknown_overrides
 from quad_common.qos import EVENT_QOS, LATCHED_QOS
 
@@ -62,6 +63,7 @@ class ScenarioPlayer(Node):
     def __init__(self):
         super().__init__('scenario_player', namespace=topics.NAMESPACE)
         self.mode = declare(self, 'mode', 'lockstep', 'time mode of the run', choices=MODES)
+        declare_realtime_priority(self)
         name = declare(self, 'scenario', '', 'scenario name (config/scenarios/<name>.yaml) '
                        'or path to a scenario file')
         config_dir = declare(self, 'config_dir', '', 'directory with vehicle.yaml; empty = '

@@ -93,7 +93,8 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from rclpy.utilities import remove_ros_args
 
 from quad_common.config import ConfigError
-from quad_common.node_base import MODES, STEADY_CLOCK, ThrottledLog, run_node
+from quad_common.node_base import (MODES, STEADY_CLOCK, ThrottledLog, declare_realtime_priority,
+                                   run_node)
 from quad_common.params import declare, reject_unknown_overrides
 from quad_common.topics import TOPIC_TYPES
 
@@ -301,6 +302,7 @@ class BagRecorderNode(Node):
                                   'also record every other visible topic on the graph')
         self.mode = declare(self, 'mode', cli.mode,
                             'lockstep (use_sim_time defaults to true) or realtime', choices=MODES)
+        declare_realtime_priority(self)
         log_time = declare(self, 'log_time', cli.log_time,
                            'log time source: stamp (header stamp / clock value), receive '
                            '(node clock at receipt), auto = stamp with use_sim_time',
