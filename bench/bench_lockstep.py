@@ -19,8 +19,9 @@
    best EventsExecutor run ticked, per tick, and what that allows on this
    machine's cores even if the chain never waited (the CPU bound).
 4. The physical floor: round-trip time of one message between two rclpy
-   processes here, and the CPU one delivery costs at 500 Hz
-   (``bench/roundtrip.py``, ``--stream 500``).
+   processes here, the CPU one delivery costs at 500 Hz, and, without ROS,
+   what waking an idle process costs (``bench/roundtrip.py``, ``--stream
+   500``, ``--wake``).
 
 Usage::
 
@@ -158,6 +159,13 @@ def main(argv=None) -> int:
           f'costs the reader {st["reader_cpu_us"]:.0f} us and the writer '
           f'{st["writer_cpu_us"]:.0f} us of CPU per message (all threads; every sample '
           f'wakes a sleeping process)')
+    wake = subprocess.run([sys.executable, str(roundtrip), '--wake', '--json'],
+                          capture_output=True, text=True, check=True)
+    result['wake'] = w = json.loads(wake.stdout.strip().splitlines()[-1])
+    print(f'under it, without ROS: a pipe round trip to a child process takes '
+          f'{w["back_to_back"]["median_us"]:.0f} us back to back and '
+          f'{w["peer_idle_1ms"]["median_us"]:.0f} us when the child was idle for 1 ms before '
+          f'(median): waking an idle process is the expensive part here')
     if args.json:
         args.json.write_text(json.dumps(result, indent=1))
     return 0

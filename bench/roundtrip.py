@@ -7,6 +7,10 @@ waits for an echo process to send it back on ``/bench/pong`` (reliable, depth
 the nodes), ``--samples`` times after ``--warmup`` round trips. Prints the
 median, p99 and max in microseconds; ``--json`` prints them as one JSON line.
 
+``--wake`` measures the machine under it all, without ROS: the round trip
+of one byte through a pipe to a child process, back to back and with the
+child left idle for 1 ms before each (what waking an idle process costs).
+
 ``--stream HZ`` measures instead what one message costs in CPU: an
 odometry stream at HZ from this process to a reader process, each side's
 CPU time (all threads) per message. It is what every delivery of a lockstep
@@ -15,7 +19,8 @@ ticks per second).
 
 Usage::
 
-    . scripts/env.sh && python bench/roundtrip.py [--samples N] [--stream HZ] [--json]
+    . scripts/env.sh && python bench/roundtrip.py [--samples N] [--stream HZ | --wake]
+                                                  [--json]
 """
 
 from __future__ import annotations
@@ -192,6 +197,38 @@ def stream(rate_hz: float, count: int) -> dict:
             'reader_cpu_us': reader['cpu_us_per_message'], 'writer_cpu_us': writer_cpu_us}
 
 
+def pipe_wake(samples: int, pause_s: float) -> dict:
+    """Median round trip (us) of one byte through two pipes to a child process and back.
+
+    No ROS: the machine's own cost of waking a process. With ``pause_s`` the
+    parent busy-waits that long between round trips, so the child's CPU
+    goes idle each time, as a lockstep peer does between its ticks.
+    """
+    to_child, from_parent = os.pipe()
+    to_parent, from_child = os.pipe()
+    pid = os.fork()
+    if pid == 0:        # the child: echo each byte
+        for _ in range(samples):
+            os.read(to_child, 1)
+            os.write(from_child, b'x')
+        os._exit(0)
+    rtts = []
+    for _ in range(samples):
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < pause_s:
+            pass
+        t1 = time.perf_counter()
+        os.write(from_parent, b'x')
+        os.read(to_parent, 1)
+        rtts.append((time.perf_counter() - t1) * 1e6)
+    os.waitpid(pid, 0)
+    for fd in (to_child, from_parent, to_parent, from_child):
+        os.close(fd)
+    rtts.sort()
+    return {'pause_ms': pause_s * 1e3, 'median_us': rtts[len(rtts) // 2],
+            'p99_us': rtts[int(0.99 * (len(rtts) - 1))]}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--samples', type=int, default=2000)
@@ -199,6 +236,9 @@ def main(argv=None) -> int:
     parser.add_argument('--json', action='store_true', help='one JSON line')
     parser.add_argument('--stream', type=float, metavar='HZ',
                         help='instead: CPU per message of an odometry stream at HZ')
+    parser.add_argument('--wake', action='store_true',
+                        help='instead: a pipe round trip to a child process (no ROS), '
+                        'back to back and with the child idle 1 ms between round trips')
     parser.add_argument('--echo', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--stream-reader', type=int, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -206,6 +246,15 @@ def main(argv=None) -> int:
         return echo()
     if args.stream_reader:
         return stream_reader(args.stream_reader)
+    if args.wake:
+        result = {'back_to_back': pipe_wake(args.samples, 0.0),
+                  'peer_idle_1ms': pipe_wake(args.samples, 0.001)}
+        a, b = result['back_to_back'], result['peer_idle_1ms']
+        print(json.dumps(result) if args.json else
+              f'pipe round trip to a child process (no ROS): back to back median '
+              f'{a["median_us"]:.0f} us, with the child idle 1 ms before each '
+              f'{b["median_us"]:.0f} us')
+        return 0
     if args.stream:
         result = stream(args.stream, args.samples)
         print(json.dumps(result) if args.json else
