@@ -2,8 +2,8 @@
 
 Lockstep is what the other system tests fly; this is the mode beside real
 hardware (DESIGN.md section 4). ``--rt-priority`` puts the 500 Hz nodes under
-SCHED_FIFO at P, the 100 Hz ones at P - 1 and the recorder and player at 1
-(``run_scenario``'s docstring);
+SCHED_FIFO at P and the 100 Hz ones at P - 1, the recorder and the player
+stay normal (``run_scenario``'s docstring);
 where this user may not, each node says why and flies on, which is checked
 instead.
 """
@@ -29,13 +29,15 @@ def test_realtime_run_with_rt_priority_flies_and_schedules_each_node_by_its_rate
     progress = [float(t) for t in re.findall(r'sim +([0-9.]+) / 6 s', result.stdout)]
     assert progress and 2.0 < max(progress) <= 6.0
     expected = {'quad_sim': 20, 'attitude_controller': 20, 'position_controller': 19,
-                'mass_estimator': 19, 'bag_recorder': 1, 'scenario_player': 1}
+                'mass_estimator': 19}
     for node, priority in expected.items():
         log = (out / 'logs' / f'{node}.log').read_text(errors='replace')
         if 'running under the normal scheduler' in log:
             assert 'CAP_SYS_NICE' in log      # not permitted here: said, and flown on
         else:
             assert f'threads under SCHED_FIFO priority {priority}' in log, log
+    for node in ('bag_recorder', 'scenario_player'):
+        assert 'SCHED_FIFO' not in (out / 'logs' / f'{node}.log').read_text(errors='replace')
     # Flown, on wall-clock time: the attitude loop commanded at 500 Hz (its
     # stamps; it starts when discovery lets it, there is no start barrier in
     # realtime) and the vehicle left the ground towards the setpoint.

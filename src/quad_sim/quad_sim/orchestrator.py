@@ -61,9 +61,9 @@ Exit 0 only if the run completed.
 Realtime scheduling. ``--rt-priority P`` (realtime mode only) puts every
 thread of the simulator and the attitude controller (500 Hz) under SCHED_FIFO
 priority P and the position controller and estimator (100 Hz) at P - 1
-(rate-monotonic; :mod:`quad_common.scheduling`), and the recorder and the
-player at 1, so that a loop that wakes preempts them, anything else on the
-machine and the slower loops; where the
+(rate-monotonic; :mod:`quad_common.scheduling`), so that a loop that wakes
+preempts the recorder, anything else on the machine and the slower loops;
+where the
 user may not do that, each node logs why and flies on under the normal
 scheduler.
 """
@@ -189,24 +189,23 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
     readiness counts include it). ``rt_priority`` (realtime mode): the
     SCHED_FIFO priority of the 500 Hz simulator and attitude controller;
     the 100 Hz position controller and estimator get one less (rate-monotonic
-    order: the shorter period preempts the longer); the recorder and the
-    player, which nothing waits for, get 1: below every loop, above every
-    normally scheduled process, so that none of those can hold them (and a
-    middleware lock they share with the loops) off a core. 0 = the normal
-    scheduler for all (:mod:`quad_common.scheduling`).
+    order: the shorter period preempts the longer). 0 = the normal
+    scheduler (:mod:`quad_common.scheduling`). The recorder and the player,
+    which nothing waits for, stay under the normal scheduler: at a real-time
+    priority a recorder's disk writes and compression would hold ordinary
+    processes off a core.
     """
     common = {'mode': mode, 'config_dir': str(config_dir())}
     # Put after **common: only the nodes with a control period get it.
     fast = {'realtime.priority': rt_priority} if rt_priority else {}
     slow = {'realtime.priority': max(1, rt_priority - 1)} if rt_priority else {}
-    lowest = {'realtime.priority': 1} if rt_priority else {}
     wires = wiring(controller_set, estimator, watched)
     ticked = sorted(wires)
     peers = [*ticked, 'scenario_player', 'bag_recorder']
     odom_subscribers = len(ticked) + 1   # with the recorder
     links = [topic for node in ticked for topic, count in wires[node].items() if count > 1]
     plans = [NodePlan('bag_recorder', 'quad_sim', 'bag_record',
-                      params={'use_sim_time': mode == 'lockstep', 'mode': mode, **lowest},
+                      params={'use_sim_time': mode == 'lockstep', 'mode': mode},
                       args=('-o', str(bag_dir), '--custom-data', f'scenario={scenario.name}',
                             f'controller={controller_set}', f'mode={mode}'))]
     plans.append(NodePlan('quad_sim', 'quad_sim', 'quad_sim_node', params={
@@ -240,7 +239,7 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
                           args=set_file))
     plans.append(NodePlan('scenario_player', 'quad_sim', 'scenario_player',
                           params={**common, 'scenario': scenario.source,
-                                  'min_subscribers': 2, **lowest}))   # the receiver and the recorder
+                                  'min_subscribers': 2}))   # the receiver and the recorder
     return plans
 
 
@@ -700,8 +699,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--rt-priority', type=int, default=0, metavar='P',
                         help='realtime mode: run the 500 Hz simulator and attitude controller '
                         'under SCHED_FIFO priority P, the 100 Hz position controller and '
-                        'estimator at P - 1, the recorder and the player at 1 (1-99; needs '
-                        'root, CAP_SYS_NICE or `ulimit -r`; default 0 = the normal scheduler)')
+                        'estimator at P - 1 (1-99; needs root, CAP_SYS_NICE or `ulimit -r`; '
+                        'default 0 = the normal scheduler)')
     parser.add_argument('--silence-timeout', type=float, default=SILENCE_TIMEOUT_S,
                         metavar='S', help='wall seconds without output after which a node '
                         f'counts as dead (default {SILENCE_TIMEOUT_S:g}; 0 = no check)')
