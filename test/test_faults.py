@@ -122,6 +122,15 @@ def test_restart_on_failure_restarts_each_controller_and_the_vehicle_flies_on(tm
     The scenario player is not restarted, and its death after it delivered
     the program (lockstep: before tick 0) is not a failure, with or without
     ``--restart-on-failure``.
+
+    A restarted process now and then receives nothing over Fast DDS shared
+    memory after its predecessor was killed (Fast DDS 2.14, the version of
+    these wheels; eProsima/Fast-DDS#5053 and #5469 report the same): about
+    one run in eight here, a restarted node matched its links and heard
+    nothing for 24 s. The orchestrator then finds it silent and restarts it
+    again, which is the recovery this test requires; so a node may have
+    been restarted more than once, and a position controller restarted again
+    after the player died has no setpoint to fly to (it holds where it is).
     """
     duration_s = 8.0
     run = start_run_scenario(tmp_path, 'constant_mass', '--no-report', '--duration',
@@ -148,15 +157,21 @@ def test_restart_on_failure_restarts_each_controller_and_the_vehicle_flies_on(tm
     assert 'node position_controller exited with code -9' in log
     assert 'node mass_estimator exited with code -9' in log
     assert 'node attitude_controller stopped answering (nothing on /quad/wrench_cmd' in log
+    restarts = {}
     for node, _ in faults:
-        assert f'  {node}: ' in log and 'restarts 1' in log.split(f'  {node}: ')[1].split('\n')[0]
-        restarted = (tmp_path / 'logs' / f'{node}.restart-1.log').read_text()
-        assert 'QUAD_SUMMARY' in restarted                  # it ran to the end of the run
+        summary = log.split(f'  {node}: ')[1].split('\n')[0]
+        restarts[node] = int(summary.split('restarts ')[1].split(',')[0])
+        assert 1 <= restarts[node] <= 3, summary
+        last = (tmp_path / 'logs' / f'{node}.restart-{restarts[node]}.log').read_text()
+        assert 'QUAD_SUMMARY' in last                       # it ran to the end of the run
     assert 'note: scenario_player exited with code -9' in log
     # Before it died, the player sent the restarted position controller its setpoint again.
     assert 'new subscriber on /quad/setpoint/pose: sent its 1 stamped setpoints again' in \
         (tmp_path / 'logs' / 'scenario_player.log').read_text()
-    assert 'setpoints_applied 1' in log.split('  position_controller: ')[1].split('\n')[0]
+    position_summary = log.split('  position_controller: ')[1].split('\n')[0]
+    flew_to_setpoint = restarts['position_controller'] == 1
+    if flew_to_setpoint:
+        assert 'setpoints_applied 1' in position_summary
 
     ticks = round(duration_s / SCHEDULE.tick_period_s)
     bag = _assert_bag_closed_and_readable(tmp_path / 'bag', min_odometry=ticks + 1)
@@ -168,9 +183,15 @@ def test_restart_on_failure_restarts_each_controller_and_the_vehicle_flies_on(tm
     positions = odometry_positions(tmp_path / 'bag')
     t, xyz = positions[:, 0], positions[:, 1:]
     # The vehicle recovered: back at its setpoint at the end, and it never fell
-    # after its climb (the restarted estimator starts from the last estimate).
-    assert np.linalg.norm(xyz[-1] - SETPOINT_M) < 0.05, xyz[-1]
-    assert xyz[t >= 2.0, 2].min() > 0.95, xyz[t >= 2.0, 2].min()
+    # after its climb (the restarted estimator starts from the last estimate);
+    # or, with the position controller restarted after the player died (above),
+    # it holds its altitude in the air.
+    late = xyz[t >= 2.0, 2]
+    if flew_to_setpoint:
+        assert np.linalg.norm(xyz[-1] - SETPOINT_M) < 0.05, xyz[-1]
+        assert late.min() > 0.95, late.min()
+    else:
+        assert late.min() > 0.1 and late.max() - late.min() < 0.1, (late.min(), late.max())
 
 
 # -- configuration errors ---------------------------------------------------
