@@ -20,7 +20,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
@@ -35,6 +34,9 @@ from quad_common.config import load_vehicle  # noqa: E402
 
 from quad_sim.engine import OfflineRun  # noqa: E402
 from quad_sim.scenario import load_scenario  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import benchlib  # noqa: E402
 
 
 def _timed(obj, attr: str, sink: list) -> None:
@@ -90,8 +92,7 @@ def main(argv=None) -> int:
                       'calls': r['calls']})
         print(f'{label:<48}{r["median_us"]:>10.1f}'
               f'{(f"{ratio:.2f}" if ratio else "-"):>7}{r["calls"]:>7}')
-    if args.json:
-        args.json.write_text(json.dumps(table, indent=1))
+    benchlib.write_json(args.json, table)
     return 0
 
 

@@ -37,13 +37,15 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
-import json
 import pstats
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import benchlib  # noqa: E402
 
 DT_S = 0.002
 DURATION_S = 10.0
@@ -203,8 +205,7 @@ def main(argv=None) -> int:
         table = profile_table(profile, args.top)
         result['profile'] = table
         print(f'\nwhere the engine\'s time goes (cProfile, one run, own time):\n{table}')
-    if args.json:
-        args.json.write_text(json.dumps(result, indent=1))
+    benchlib.write_json(args.json, result)
     return 0
 
 

@@ -64,6 +64,13 @@ def rtf_run(name: str, duration_s: float, executor: str, root: Path, tag: str,
             'cpu_ms_per_tick': {n: 1e3 * c / ticks_per_s for n, c in run.cpu_cores.items()}}
 
 
+def roundtrip(*args: str) -> dict:
+    """The figures of ``bench/roundtrip.py ARGS --json``, run as its own process."""
+    out = subprocess.run([sys.executable, str(Path(__file__).with_name('roundtrip.py')),
+                          *args, '--json'], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def classify(profile_path: Path) -> dict:
     """Seconds per category of one node's cProfile file (own time of each function)."""
     stats = pstats.Stats(str(profile_path)).stats
@@ -142,32 +149,23 @@ def main(argv=None) -> int:
           f'{cores / total_ms * 1e3:.0f} ticks/s = RTF {result["cpu_bound_rtf"]:.2f} '
           f'even if the chain never waited')
 
-    roundtrip = Path(__file__).with_name('roundtrip.py')
-    floor = subprocess.run([sys.executable, str(roundtrip), '--json'], capture_output=True,
-                           text=True, check=True)
-    result['roundtrip'] = json.loads(floor.stdout.strip().splitlines()[-1])
-    rt = result['roundtrip']
+    result['roundtrip'] = rt = roundtrip()
     print(f'\nphysical floor: Float64 round trip between two rclpy processes '
           f'({rt["executor"]}): median {rt["median_us"]:.0f} us, p99 {rt["p99_us"]:.0f} us '
           f'over {rt["samples"]} -> at most {1e6 / rt["median_us"]:.0f} ticks/s for a chain '
           f'of one round trip per tick (RTF {2000 / rt["median_us"]:.1f} at '
           f'2 ms ticks)')
-    stream = subprocess.run([sys.executable, str(roundtrip), '--stream', '500', '--json'],
-                            capture_output=True, text=True, check=True)
-    result['stream'] = st = json.loads(stream.stdout.strip().splitlines()[-1])
+    result['stream'] = st = roundtrip('--stream', '500')
     print(f'one delivery: a reliable odometry stream at 500 Hz between two rclpy processes '
           f'costs the reader {st["reader_cpu_us"]:.0f} us and the writer '
           f'{st["writer_cpu_us"]:.0f} us of CPU per message (all threads; every sample '
           f'wakes a sleeping process)')
-    wake = subprocess.run([sys.executable, str(roundtrip), '--wake', '--json'],
-                          capture_output=True, text=True, check=True)
-    result['wake'] = w = json.loads(wake.stdout.strip().splitlines()[-1])
+    result['wake'] = w = roundtrip('--wake')
     print(f'under it, without ROS: a pipe round trip to a child process takes '
           f'{w["back_to_back"]["median_us"]:.0f} us back to back and '
           f'{w["peer_idle_1ms"]["median_us"]:.0f} us when the child was idle for 1 ms before '
           f'(median): waking an idle process is the expensive part here')
-    if args.json:
-        args.json.write_text(json.dumps(result, indent=1))
+    benchlib.write_json(args.json, result)
     return 0
 
 

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import bisect
-import json
 import sys
 import tempfile
 from pathlib import Path
@@ -153,8 +152,7 @@ def main(argv=None) -> int:
         print_result(args.scenario, args.duration, label, fifo)
         ratio = results['normal']['jitter_ms']['p99'] / fifo['jitter_ms']['p99']
         print(f'p99 jitter, normal / SCHED_FIFO: {ratio:.1f}x')
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=1))
+    benchlib.write_json(args.json, results)
     return 0
 
 

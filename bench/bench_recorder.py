@@ -156,8 +156,7 @@ def main(argv=None) -> int:
             print(f'{"x" + format(scale, "g"):>6}{r["offered_per_s"]:>15.0f}'
                   f'{r["recorded_per_s"]:>16.0f}{r["published"]:>11}{r["recorded"]:>10}'
                   f'{r["in_bag"]:>10}{r["lost"]:>9}{cpu:>14}')
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=1))
+    benchlib.write_json(args.json, results)
     return 0
 
 

@@ -22,7 +22,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 from pathlib import Path
@@ -101,8 +100,7 @@ def main(argv=None) -> int:
         for name in args.scenarios:
             results.append(soak(name, args.duration, Path(tmp)))
             print_result(results[-1])
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=1))
+    benchlib.write_json(args.json, results)
     return 0
 
 

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 import os
 import platform
 import subprocess
@@ -46,6 +45,9 @@ for _pkg in ('quad_common', 'quad_sim', 'fo_attitude_controller', 'ib_position_c
     sys.path.insert(0, str(_ROOT / 'src' / _pkg))
 
 import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import benchlib  # noqa: E402
 
 from quad_sim.tuning.config import load_tuning_config  # noqa: E402
 from quad_sim.tuning.objective import AttitudeObjective, evaluate_scalar  # noqa: E402
@@ -127,9 +129,7 @@ def main(argv=None) -> int:
             bench_objective(controller, args.population, args.scalar)
     if not args.skip_full:
         full = bench_full(args.jobs)
-        if args.json:
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.write_text(json.dumps(full, indent=1) + '\n')
+        benchlib.write_json(args.json, full)
     return 0
 
 

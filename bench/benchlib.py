@@ -1,6 +1,7 @@
 """Helpers shared by the benchmarks (not a test, not installed).
 
 * :func:`machine_facts`: what ``docs/benchmarks.md`` says about the machine.
+* :func:`write_json`: a benchmark's ``--json`` output.
 * :class:`ScenarioRun`: one ``run_scenario`` as a subprocess, sampling the
   resident memory (RSS) of every node process while it flies.
 * :func:`stream_audit`: per topic of a bag, messages recorded and the stamps
@@ -45,6 +46,13 @@ def machine_facts() -> dict:
             'cpu_model': model or platform.processor(), 'memory': mem_gib,
             'python': platform.python_version(), 'kernel': platform.release(),
             'load_average': ' '.join(f'{v:.2f}' for v in os.getloadavg())}
+
+
+def write_json(path: Optional[Path], figures) -> None:
+    """Write a benchmark's figures to ``path`` (its ``--json``), if one was given."""
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(figures, indent=1) + '\n')
 
 
 def rss_mib(pid: int) -> Optional[float]:

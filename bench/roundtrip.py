@@ -26,6 +26,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -65,51 +66,74 @@ def echo() -> int:
     return 0
 
 
-def ping(samples: int, warmup: int) -> dict:
+@contextlib.contextmanager
+def _with_peer(child_args: list[str], node_name: str, **popen):
+    """(this process's node, the child process) on a ROS domain of their own.
+
+    The child is this script with ``child_args``; on leaving, the node and
+    rclpy are shut down, a child still running is terminated (killed if it
+    hangs) and the domain released.
+    """
     import rclpy
-    from rclpy.experimental import EventsExecutor
-    from std_msgs.msg import Float64
 
     from quad_common.isolation import DomainLease
     lease = DomainLease()
-    child = subprocess.Popen([sys.executable, __file__, '--echo'], env=lease.env())
+    child = subprocess.Popen([sys.executable, __file__, *child_args], env=lease.env(), **popen)
     os.environ.update({k: v for k, v in lease.env().items()
                        if k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
     rclpy.init()
-    node = rclpy.create_node('bench_ping')
+    node = rclpy.create_node(node_name)
+    try:
+        yield node, child
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        if child.poll() is None:
+            child.terminate()       # the echo ends on SIGTERM; a reader that hangs is killed
+            try:
+                child.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                child.wait()
+        lease.release()
+
+
+def ping(samples: int, warmup: int) -> dict:
+    with _with_peer(['--echo'], 'bench_ping') as (node, _child):
+        rtts = _ping_echo(node, samples, warmup)
+    rtts.sort()
+    return {'executor': 'EventsExecutor', 'samples': len(rtts),
+            'median_us': rtts[len(rtts) // 2], 'p99_us': rtts[int(0.99 * (len(rtts) - 1))],
+            'max_us': rtts[-1]}
+
+
+def _ping_echo(node, samples: int, warmup: int) -> list[float]:
+    """Round trips (us) of ``samples`` Float64 pings to the echo process, after ``warmup``."""
+    from rclpy.experimental import EventsExecutor
+    from std_msgs.msg import Float64
     got = []
     pub = node.create_publisher(Float64, '/bench/ping', _qos())
     node.create_subscription(Float64, '/bench/pong', lambda m: got.append(m.data), _qos())
     executor = EventsExecutor()
     executor.add_node(node)
-    try:
-        start = time.monotonic()
-        while (pub.get_subscription_count() < 1 or node.count_publishers('/bench/pong') < 1):
-            executor.spin_once(timeout_sec=0.05)
-            if time.monotonic() - start > 30.0:
-                raise SystemExit('roundtrip: the echo process did not appear in 30 s')
-        time.sleep(0.5)
-        rtts = []
-        for i in range(warmup + samples):
-            got.clear()
-            t0 = time.perf_counter()
-            pub.publish(Float64(data=float(i)))
-            while not got:
-                executor.spin_once(timeout_sec=1.0)
-                if time.perf_counter() - t0 > 5.0:
-                    raise SystemExit(f'roundtrip: no echo for message {i} in 5 s')
-            if i >= warmup:
-                rtts.append((time.perf_counter() - t0) * 1e6)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-        child.terminate()
-        child.wait(timeout=10)
-        lease.release()
-    rtts.sort()
-    return {'executor': 'EventsExecutor', 'samples': len(rtts),
-            'median_us': rtts[len(rtts) // 2], 'p99_us': rtts[int(0.99 * (len(rtts) - 1))],
-            'max_us': rtts[-1]}
+    start = time.monotonic()
+    while (pub.get_subscription_count() < 1 or node.count_publishers('/bench/pong') < 1):
+        executor.spin_once(timeout_sec=0.05)
+        if time.monotonic() - start > 30.0:
+            raise SystemExit('roundtrip: the echo process did not appear in 30 s')
+    time.sleep(0.5)
+    rtts = []
+    for i in range(warmup + samples):
+        got.clear()
+        t0 = time.perf_counter()
+        pub.publish(Float64(data=float(i)))
+        while not got:
+            executor.spin_once(timeout_sec=1.0)
+            if time.perf_counter() - t0 > 5.0:
+                raise SystemExit(f'roundtrip: no echo for message {i} in 5 s')
+        if i >= warmup:
+            rtts.append((time.perf_counter() - t0) * 1e6)
+    return rtts
 
 
 def _cpu_s() -> float:
@@ -154,21 +178,12 @@ def stream(rate_hz: float, count: int) -> dict:
     side measures the CPU time of all its threads per message. At 500 Hz
     each message finds the reader idle, as a lockstep hop does.
     """
-    import rclpy
     from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
-
-    from quad_common.isolation import DomainLease
-    lease = DomainLease()
-    child = subprocess.Popen([sys.executable, __file__, '--stream-reader', str(count)],
-                             env=lease.env(), stdout=subprocess.PIPE, text=True)
-    os.environ.update({k: v for k, v in lease.env().items()
-                       if k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-    rclpy.init()
-    node = rclpy.create_node('bench_stream_writer')
-    pub = node.create_publisher(Odometry, '/bench/stream', _qos(500))
-    data = serialize_message(Odometry())
-    try:
+    with _with_peer(['--stream-reader', str(count)], 'bench_stream_writer',
+                    stdout=subprocess.PIPE, text=True) as (node, child):
+        pub = node.create_publisher(Odometry, '/bench/stream', _qos(500))
+        data = serialize_message(Odometry())
         start = time.monotonic()
         while pub.get_subscription_count() < 1:
             time.sleep(0.05)
@@ -186,12 +201,6 @@ def stream(rate_hz: float, count: int) -> dict:
             sent += 1
         writer_cpu_us = (_cpu_s() - cpu0) / sent * 1e6
         out, _ = child.communicate(timeout=30)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-        if child.poll() is None:
-            child.kill()
-        lease.release()
     reader = json.loads(out.strip().splitlines()[-1])
     return {'rate_hz': rate_hz, 'messages': reader['messages'],
             'reader_cpu_us': reader['cpu_us_per_message'], 'writer_cpu_us': writer_cpu_us}

@@ -9,7 +9,7 @@ import pytest
 from geometry_msgs.msg import InertiaStamped, QuaternionStamped, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 
-from quad_common import topics
+from quad_common import scheduling, topics
 from quad_common.config import load_schedule, load_vehicle
 from quad_common.conversions import (inertia_msg, odometry_msg, quaternion_msg, stamp_to_ns,
                                      vector3_msg, wrench_command_from_msg)
@@ -224,18 +224,23 @@ def test_ready_flag_waits_for_every_link_at_this_end(lease, tmp_path):
     assert 'links matched: ready' in node.log()
 
 
-def test_realtime_priority_puts_every_thread_of_the_node_under_sched_fifo(lease, harness,
-                                                                          tmp_path):
-    from quad_common import scheduling
+def _thread_priorities_of_running_node(lease, harness, tmp_path, params):
+    """(SCHED_FIFO priority of each thread, log) of the node once its links matched."""
     node = start_node(lease, 'fo_attitude_controller', 'attitude_controller_node', tmp_path,
-                      params={'mode': 'realtime', 'realtime.priority': 9})
+                      params=params)
     try:
         assert harness.wait_matched(), node.log()
         priorities = [scheduling.fifo_priority_of(tid)
                       for tid in scheduling.thread_ids(node.process.pid)]
-        log = node.log()
     finally:
         assert node.stop() == 0, node.log()
+    return priorities, node.log()
+
+
+def test_realtime_priority_puts_every_thread_of_the_node_under_sched_fifo(lease, harness,
+                                                                          tmp_path):
+    priorities, log = _thread_priorities_of_running_node(
+        lease, harness, tmp_path, {'mode': 'realtime', 'realtime.priority': 9})
     # Every thread: the executor's and the middleware's (more than a handful).
     assert len(priorities) > 3
     if 'running under the normal scheduler' in log:
@@ -248,14 +253,7 @@ def test_realtime_priority_puts_every_thread_of_the_node_under_sched_fifo(lease,
 
 
 def test_realtime_priority_is_ignored_in_lockstep(lease, harness, tmp_path):
-    from quad_common import scheduling
-    node = start_node(lease, 'fo_attitude_controller', 'attitude_controller_node', tmp_path,
-                      params={'realtime.priority': 9})
-    try:
-        assert harness.wait_matched(), node.log()
-        priorities = [scheduling.fifo_priority_of(tid)
-                      for tid in scheduling.thread_ids(node.process.pid)]
-    finally:
-        assert node.stop() == 0, node.log()
+    priorities, log = _thread_priorities_of_running_node(
+        lease, harness, tmp_path, {'realtime.priority': 9})
     assert set(priorities) == {0}
-    assert 'realtime.priority applies to realtime mode only' in node.log()
+    assert 'realtime.priority applies to realtime mode only' in log

@@ -63,9 +63,8 @@ thread of the simulator and the attitude controller (500 Hz) under SCHED_FIFO
 priority P and the position controller and estimator (100 Hz) at P - 1
 (rate-monotonic; :mod:`quad_common.scheduling`), so that a loop that wakes
 preempts the recorder, anything else on the machine and the slower loops;
-where the
-user may not do that, each node logs why and flies on under the normal
-scheduler.
+where the user may not do that, each node logs why and flies on under the
+normal scheduler.
 """
 
 from __future__ import annotations
