@@ -1,0 +1,29 @@
+"""Compiled kernels of the offline engine, many vehicles at once (issue #8 item 1). Pure.
+
+:mod:`quad_sim.engine` steps the very objects the nodes run, one vehicle
+at a time in Python. This package flies the same closed loop for a batch
+of vehicles in numba-compiled code. Each kernel module mirrors one of the
+engine's objects, tick for tick and float for float:
+
+* :mod:`.plant_kernel`: :class:`quad_sim.simulator.SimulatorCore` (its
+  :class:`~quad_sim.plant.Plant`, event queue and mixer; ideal motors);
+* :mod:`.attitude_kernel`: :class:`fo_attitude_controller.stage.AttitudeStage`;
+* :mod:`.position_kernel`: :class:`ib_position_controller.stage.PositionStage`
+  and :class:`mass_estimator.stage.EstimatorStage` (Lyapunov law).
+
+Conventions shared by the kernels:
+
+* ``pack_*(obj)`` turns a configured Python object into numpy arrays (float64
+  parameters, float64 / int64 state): configuration keeps one source, the
+  ``build_*`` functions the nodes use. Whatever the object supports and the
+  kernel does not makes ``pack_*`` raise :class:`NotImplementedError` naming
+  it, never a silently different flight.
+* Step functions are ``numba.njit(cache=True)``; they take rows of those
+  arrays (mutated in place) and scalars, and write their outputs into a
+  caller's float64 ``out`` array.
+* Odometry is a float64 array of 13: position (3) m, unit quaternion xyzw
+  (4), body-frame velocity (3) m/s, body rates (3) rad/s, the values of
+  :func:`quad_sim.engine.odometry_of`. Stamps are int64 ns.
+* The tests feed a kernel the inputs its object saw in a real
+  :class:`~quad_sim.engine.OfflineRun` and require equal outputs (``==``).
+"""
