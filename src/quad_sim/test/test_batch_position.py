@@ -1,9 +1,10 @@
 """quad_sim.batch.position_kernel against the stages of real offline runs.
 
-Each case flies an :class:`~quad_sim.engine.OfflineRun`, logging every
-``PositionStage.step`` and ``EstimatorStage.step`` call with what the engine
-takes from its result; the stages are packed before the run, and the logged
-calls replayed into the kernels must give the same values (``==``).
+Each case flies an :class:`~quad_sim.engine.OfflineRun`, logging every call
+of ``PositionStage.step``, ``EstimatorStage.step`` and
+``EstimatorStage.add_wrench`` with what the engine takes from its result;
+the stages are packed before the run, and the logged calls replayed into
+the kernels must give the same values (``==``).
 """
 
 import math
@@ -57,17 +58,26 @@ def _log_position_steps(stage, calls: list) -> None:
 
 
 def _log_estimator_steps(stage, calls: list) -> None:
-    """Wrap ``stage.step``: append (stamp, odom13, has terms, terms stamp, z8, B_z, m_hat)."""
-    step = stage.step
+    """Wrap ``stage.step`` and ``stage.add_wrench``; append their calls in order.
 
-    def logged(stamp_ns, odometry, terms):
+    (True, stamp, odom13, has terms, terms stamp, z8, B_z, m_hat) for a step,
+    (False, stamp, U1, odom13) for a wrench command.
+    """
+    step, add_wrench = stage.step, stage.add_wrench
+
+    def logged_step(stamp_ns, odometry, terms):
         result = step(stamp_ns, odometry, terms)
         terms_stamp_ns, z8, bracket = (0, 0.0, 0.0) if terms is None else terms[:3]
-        calls.append((stamp_ns, _odom13(odometry), terms is not None, terms_stamp_ns, z8,
+        calls.append((True, stamp_ns, _odom13(odometry), terms is not None, terms_stamp_ns, z8,
                       bracket, result.mass_kg))
         return result
 
-    stage.step = logged
+    def logged_add_wrench(stamp_ns, wrench, odometry=None):
+        add_wrench(stamp_ns, wrench, odometry)
+        calls.append((False, stamp_ns, float(wrench[0]), _odom13(odometry)))
+
+    stage.step = logged_step
+    stage.add_wrench = logged_add_wrench
 
 
 def _queue_extra_setpoints(stage) -> None:
@@ -99,10 +109,10 @@ def _queue_extra_setpoints(stage) -> None:
 
 
 def _flown(vehicle, scenario, controller_set, duration_s, extra_setpoints=False,
-           overrides=None):
+           overrides=None, estimator='lyapunov'):
     """(packed position, packed estimator or None, position calls, estimator calls)."""
     run = OfflineRun(load_scenario(scenario, vehicle), controller_set, duration_s=duration_s,
-                     vehicle=vehicle, overrides=overrides)
+                     vehicle=vehicle, overrides=overrides, estimator=estimator)
     if extra_setpoints:
         _queue_extra_setpoints(run.stages.position)
     packed = pk.pack_position(run.stages.position)
@@ -124,31 +134,39 @@ def _replay_position(arrays, calls) -> None:
 
 
 def _replay_estimator(params, state, calls) -> None:
-    for stamp_ns, odom13, has_terms, terms_ns, z8, bracket, mass_kg in calls:
-        assert pk.estimator_step(params, state, stamp_ns, odom13, has_terms, terms_ns, z8,
-                                 bracket) == mass_kg, stamp_ns
+    steps = 0
+    for call in calls:
+        if call[0]:
+            stamp_ns, odom13, has_terms, terms_ns, z8, bracket, mass_kg = call[1:]
+            assert pk.estimator_step(params, state, stamp_ns, odom13, has_terms, terms_ns, z8,
+                                     bracket) == mass_kg, stamp_ns
+            steps += 1
+        else:
+            pk.estimator_add_wrench(params, state, *call[1:])
+    return steps
 
 
 CASES = [
-    ('constant_mass', 'fo_ib', 5.0, True, None),
-    ('airdrop', 'fo_ib', 12.0, False, None),            # a 2.5 kg drop at 10 s
-    ('disturbance', 'fo_ib', 12.0, False, None),        # a force step on x at 10 s
-    ('spiral', 'fo_ib', 11.0, False, None),             # helix trajectory from 8 s
-    ('rectangle', 'fo_ib', 8.0, False, None),           # rectangle trajectory from 5 s
+    ('constant_mass', 'fo_ib', 5.0, True, 'lyapunov'),
+    ('airdrop', 'fo_ib', 12.0, False, 'lyapunov'),      # a 2.5 kg drop at 10 s
+    ('disturbance', 'fo_ib', 12.0, False, 'lyapunov'),  # a force step on x at 10 s
+    ('spiral', 'fo_ib', 11.0, False, 'lyapunov'),       # helix trajectory from 8 s
+    ('rectangle', 'fo_ib', 8.0, False, 'lyapunov'),     # rectangle trajectory from 5 s
+    ('constant_mass', 'fo_ib', 5.0, True, 'kalman'),
+    ('airdrop', 'fo_ib', 12.0, False, 'kalman'),
     ('constant_mass', 'pid', 5.0, True, None),
 ]
 
 
-@pytest.mark.parametrize('scenario, controller_set, duration_s, extra, overrides', CASES)
+@pytest.mark.parametrize('scenario, controller_set, duration_s, extra, estimator', CASES)
 def test_kernels_replay_the_stages(vehicle, scenario, controller_set, duration_s, extra,
-                                   overrides):
+                                   estimator):
     packed, packed_estimator, position_calls, estimator_calls = _flown(
-        vehicle, scenario, controller_set, duration_s, extra, overrides)
+        vehicle, scenario, controller_set, duration_s, extra, estimator=estimator or 'lyapunov')
     assert len(position_calls) == int(round(duration_s * 100))
     _replay_position(packed, position_calls)
     if packed_estimator is not None:
-        assert len(estimator_calls) == len(position_calls)
-        _replay_estimator(*packed_estimator, estimator_calls)
+        assert _replay_estimator(*packed_estimator, estimator_calls) == len(position_calls)
 
 
 @pytest.mark.parametrize('controller_set', ['fo_ib', 'pid'])
@@ -189,21 +207,19 @@ def test_two_vehicles_in_one_batch(vehicle):
             pk.position_step(*(a[row] for a in batch), stamp_ns, odom13, has_mass, mass_kg,
                              out[row])
             assert np.array_equal(out[row], expected, equal_nan=True), (row, stamp_ns)
-        for row, calls in enumerate((ib_estimator_calls, slow_estimator_calls)):
-            stamp_ns, odom13, has_terms, terms_ns, z8, bracket, mass_kg = calls[k]
-            assert pk.estimator_step(estimator_params[row], estimator_state[row], stamp_ns,
-                                     odom13, has_terms, terms_ns, z8, bracket) == mass_kg
+    for row, calls in enumerate((ib_estimator_calls, slow_estimator_calls)):
+        _replay_estimator(estimator_params[row], estimator_state[row], calls)
 
 
-def test_unsupported_stepped_and_non_finite_are_refused(vehicle):
+def test_refusals(vehicle):
     run = OfflineRun(load_scenario('constant_mass', vehicle), 'fo_ib', duration_s=0.01,
                      vehicle=vehicle, estimator='kalman')
-    with pytest.raises(NotImplementedError, match='kalman'):
-        pk.pack_estimator(run.stages.estimator)
     packed = pk.pack_position(run.stages.position)
     run.run()
     with pytest.raises(ValueError, match='not stepped'):
         pk.pack_position(run.stages.position)
+    with pytest.raises(ValueError, match='holding no wrench command'):
+        pk.pack_estimator(run.stages.estimator)
     odom13 = np.zeros(13)
     odom13[6] = 1.0
     odom13[7] = math.nan
@@ -213,6 +229,15 @@ def test_unsupported_stepped_and_non_finite_are_refused(vehicle):
                                                  'fo_ib', vehicle=vehicle).stages.estimator)
     with pytest.raises(ValueError, match='non-finite'):      # as LyapunovMassEstimator.update
         pk.estimator_step(params, state, 0, odom13, True, 0, math.inf, 9.81)
+    params, state = pk.pack_estimator(OfflineRun(
+        load_scenario('constant_mass', vehicle), 'fo_ib', vehicle=vehicle,
+        estimator='kalman').stages.estimator)
+    odom13[7] = 0.0
+    pk.estimator_add_wrench(params, state, 10, 245.0, odom13)
+    with pytest.raises(ValueError, match='increasing stamp order'):   # the window replaces
+        pk.estimator_add_wrench(params, state, 10, 245.0, odom13)
+    with pytest.raises(ValueError, match='outside the period'):       # the window keeps it
+        pk.estimator_step(params, state, 10, odom13, False, 0, 0.0, 0.0)
 
 
 @njit
@@ -224,11 +249,11 @@ def _replay_loop(params, state, setpoint_ns, setpoint_values, points, stamps, od
 
 
 @njit
-def _estimator_loop(params, state, stamps, odometry, terms_ns, z8, bracket):
+def _estimator_loop(params, state, stamps, odometry, has_terms, terms_ns, z8, bracket):
     total = 0.0
     for k in range(stamps.size):
-        total += pk.estimator_step(params, state, stamps[k], odometry[k], k > 0, terms_ns[k],
-                                z8[k], bracket[k])
+        total += pk.estimator_step(params, state, stamps[k], odometry[k], has_terms[k],
+                                   terms_ns[k], z8[k], bracket[k])
     return total
 
 
@@ -240,6 +265,8 @@ def test_microbenchmark(vehicle):
     odometry = np.array([c[1] for c in calls])
     has_masses = np.array([c[2] for c in calls])
     masses = np.array([c[3] for c in calls])
+    est_calls = [c[1:] for c in est_calls if c[0]]
+    has_terms = np.array([c[2] for c in est_calls])
     terms_ns = np.array([c[3] for c in est_calls], dtype=np.int64)
     z8 = np.array([c[4] for c in est_calls])
     bracket = np.array([c[5] for c in est_calls])
@@ -247,8 +274,8 @@ def test_microbenchmark(vehicle):
     started = time.perf_counter()
     _replay_loop(packed.params, packed.state.copy(), *packed[2:], stamps[:1], odometry[:1],
                  has_masses[:1], masses[:1], out)
-    _estimator_loop(est_params, est_state.copy(), stamps[:1], odometry[:1], terms_ns[:1],
-                    z8[:1], bracket[:1])
+    _estimator_loop(est_params, est_state.copy(), stamps[:1], odometry[:1], has_terms[:1],
+                    terms_ns[:1], z8[:1], bracket[:1])
     compile_s = time.perf_counter() - started
     repeats = 200
     started = time.perf_counter()
@@ -258,7 +285,8 @@ def test_microbenchmark(vehicle):
     position_us = (time.perf_counter() - started) / (repeats * stamps.size) * 1e6
     started = time.perf_counter()
     for _ in range(repeats):
-        _estimator_loop(est_params, est_state.copy(), stamps, odometry, terms_ns, z8, bracket)
+        _estimator_loop(est_params, est_state.copy(), stamps, odometry, has_terms, terms_ns, z8,
+                        bracket)
     estimator_us = (time.perf_counter() - started) / (repeats * stamps.size) * 1e6
     state = packed.state.copy()
     started = time.perf_counter()
