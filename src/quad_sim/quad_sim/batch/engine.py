@@ -1,0 +1,254 @@
+"""The offline engine for a batch of vehicles, compiled. Pure.
+
+:class:`BatchRun` flies the closed loops of several
+:class:`~quad_sim.engine.OfflineRun` objects in one numba loop: the same
+objects are built (so a vehicle's configuration, gains and scenario come
+from the same files and ``build_*`` functions as the nodes'), packed into
+arrays by the kernels of this package, and stepped on the schedule of
+:meth:`quad_sim.engine.OfflineRun.run` (DESIGN.md section 4):
+
+1. the simulator applies the events due at t_k; odometry_k;
+2. every ``estimator_every`` ticks the estimator computes m-hat_k from the
+   position controller's altitude terms of its previous tick, and the
+   attitude stage's failsafe thrust becomes m-hat_k g;
+3. every ``position_every`` ticks the position controller computes its
+   setpoints from odometry_k and m-hat_k;
+4. the attitude controller computes the wrench;
+5. the simulator holds it and integrates to t_k+1.
+
+The rows it records equal :meth:`OfflineRun.run`'s float for float
+(``test_batch_engine.py``): the batch is a faster way to run the same
+flights, not a second model.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Sequence
+
+import numba
+import numpy as np
+
+from quad_sim.batch import attitude_kernel, plant_kernel, position_kernel
+from quad_sim.engine import OfflineRun
+
+#: Columns of a recorded row (:attr:`BatchTrajectory.rows`).
+ROW_POSITION = slice(0, 3)
+ROW_VELOCITY = slice(3, 6)
+ROW_QUATERNION = slice(6, 10)
+ROW_BODY_RATES = slice(10, 13)
+ROW_MASS = 13
+ROW_MASS_ESTIMATE = 14
+ROW_WRENCH = slice(15, 19)
+ROW_REFERENCE = slice(19, 22)
+ROW_DISTURBANCE_ESTIMATE = slice(22, 25)
+ROW_WIDTH = 25
+
+
+class BatchTrajectory(NamedTuple):
+    """What a batch recorded.
+
+    Attributes
+    ----------
+    time_s : (T,) s
+        t_k of each recorded tick (every vehicle flies the same schedule).
+    rows : (N, T, ROW_WIDTH) float64
+        Per vehicle and tick: position m, velocity m/s (world), quaternion
+        xyzw, body rates rad/s, true mass kg, newest m-hat kg (NaN before the
+        first and for ``pid``), wrench held over the tick (U1 N, U2..U4 N m),
+        newest position reference m, newest D-hat N: the columns
+        of :class:`quad_sim.engine.Trajectory`, see the ``ROW_*`` constants.
+    """
+
+    time_s: np.ndarray
+    rows: np.ndarray
+
+    @property
+    def position_m(self) -> np.ndarray:
+        """(N, T, 3) m, world."""
+        return self.rows[:, :, ROW_POSITION]
+
+    @property
+    def reference_m(self) -> np.ndarray:
+        """(N, T, 3) m, world: the newest position reference."""
+        return self.rows[:, :, ROW_REFERENCE]
+
+
+class BatchRun:
+    """Several offline runs on one schedule, flown together in compiled code.
+
+    Parameters
+    ----------
+    runs : sequence of OfflineRun
+        Freshly built, not yet run; all on the same schedule and duration.
+        Their objects are packed at construction and left untouched.
+
+    Raises
+    ------
+    NotImplementedError
+        A run uses something the kernels do not mirror (their ``pack_*``
+        say what).
+    ValueError
+        The runs do not share one schedule and duration.
+    """
+
+    def __init__(self, runs: Sequence[OfflineRun]):
+        if not runs:
+            raise ValueError('BatchRun needs at least one OfflineRun')
+        first = runs[0]
+        for run in runs[1:]:
+            if run.schedule != first.schedule or run.duration_s != first.duration_s:
+                raise ValueError('every run of a batch needs the same schedule and duration '
+                                 f'({first.duration_s} s, {first.schedule}); got '
+                                 f'{run.duration_s} s, {run.schedule}')
+        self.schedule = first.schedule
+        self.last_tick = int(round(first.duration_s / first.schedule.tick_period_s))
+        self.gravity_m_s2 = first.vehicle.gravity_m_s2
+        self._arrays = _stack([_pack(run) for run in runs])
+
+    @property
+    def vehicles(self) -> int:
+        return self._arrays[0].shape[0]
+
+    def run(self, record: bool = True) -> BatchTrajectory:
+        """Fly every vehicle for the whole duration.
+
+        ``record=False`` keeps only the last tick's row (the Monte Carlo
+        case: less memory, same flight).
+        """
+        schedule = self.schedule
+        ticks = self.last_tick + 1
+        rows = np.empty((self.vehicles, ticks if record else 1, ROW_WIDTH))
+        arrays = [a.copy() for a in self._arrays]     # a BatchRun can be run again
+        _fly(*arrays, rows, self.last_tick, schedule.tick_ns,
+             schedule.position_every_ticks, schedule.estimator_every_ticks,
+             self.gravity_m_s2, record)
+        # As OfflineRun stamps its rows: the integer stamp in ns, times 1e-9.
+        stamps_ns = np.arange(ticks, dtype=np.int64) * schedule.tick_ns if record else \
+            np.array([self.last_tick * schedule.tick_ns], dtype=np.int64)
+        times = stamps_ns * 1e-9
+        return BatchTrajectory(times, rows)
+
+
+def _pack(run: OfflineRun) -> tuple:
+    """One vehicle's arrays, in the order of :func:`_fly`'s arguments."""
+    events = plant_kernel.pack_events(run.core)
+    plant = plant_kernel.pack_plant(run.core)
+    attitude = attitude_kernel.pack_attitude(run.stages.attitude)
+    position = position_kernel.pack_position(run.stages.position)
+    if run.stages.estimator is None:
+        estimator = (np.zeros(position_kernel.ESTIMATOR_PARAMS_SIZE),
+                     np.zeros(position_kernel.ESTIMATOR_STATE_SIZE), False)
+    else:
+        estimator = position_kernel.pack_estimator(run.stages.estimator) + (True,)
+    return plant, events, attitude, position, estimator
+
+
+def _padded(arrays, fill) -> np.ndarray:
+    """Stack along a new first axis; pad every other axis at its end with ``fill``."""
+    shape = tuple(max(sizes) for sizes in zip(*(a.shape for a in arrays)))
+    out = np.full((len(arrays),) + shape, fill, dtype=arrays[0].dtype)
+    for i, a in enumerate(arrays):
+        out[(i,) + tuple(slice(0, n) for n in a.shape)] = a
+    return out
+
+
+def _stack(packs) -> list:
+    """The batch's arrays: each vehicle's of :func:`_pack` stacked along a first axis.
+
+    Padding never changes a flight: events and setpoints are padded with
+    stamps never due, and the kernels index their rows by the offsets the
+    rows themselves hold.
+    """
+    plants, events, attitudes, positions, estimators = zip(*packs)
+    never = np.iinfo(np.int64).max
+    arrays = [_padded([p[k] for p in plants], 0) for k in range(3)]
+    arrays += [_padded([e[0] for e in events], never), _padded([e[1] for e in events], 0),
+               _padded([e[2] for e in events], 0.0)]
+    arrays += [attitude_kernel.stack_rows([a[0] for a in attitudes]),
+               attitude_kernel.stack_rows([a[1] for a in attitudes])]
+    arrays += list(position_kernel.stack_positions(positions))
+    arrays += [np.stack([e[0] for e in estimators]), np.stack([e[1] for e in estimators]),
+               np.array([e[2] for e in estimators])]
+    return arrays
+
+
+@numba.njit(cache=True)
+def _record(row, plant_params, plant_state, plant_istate, mass_estimate, wrench, reference,
+            d_hat):
+    for c in range(17):
+        row[c] = plant_state[c]
+    row[ROW_MASS] = plant_kernel.true_mass(plant_params, plant_state, plant_istate)
+    row[ROW_MASS_ESTIMATE] = mass_estimate
+    for c in range(4):
+        row[15 + c] = wrench[c]
+    for c in range(3):
+        row[19 + c] = reference[c]
+        row[22 + c] = d_hat[c]
+
+
+@numba.njit(cache=True)
+def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
+         attitude_params, attitude_state, position_params, position_state, setpoint_ns,
+         setpoint_values, trajectory_points, estimator_params, estimator_state,
+         has_estimator, rows, last_tick, tick_ns, position_every, estimator_every,
+         gravity_m_s2, record):
+    """Every vehicle's whole flight, the loop of ``OfflineRun.run`` (see the module doc).
+
+    The vehicles are independent, so each flies all its ticks before the next
+    (its rows stay in cache).
+    """
+    odom = np.empty(13)
+    out = np.empty(position_kernel.POSITION_OUT_SIZE)
+    wrench = np.empty(4)
+    reference = np.empty(3)
+    d_hat = np.empty(3)
+    for i in range(plant_params.shape[0]):
+        pp, ps, pi = plant_params[i], plant_state[i], plant_istate[i]
+        es, ek, ev = ev_stamp[i], ev_kind[i], ev_values[i]
+        ap, ast = attitude_params[i], attitude_state[i]
+        qp, qs, qn, qv, qt = (position_params[i], position_state[i], setpoint_ns[i],
+                              setpoint_values[i], trajectory_points[i])
+        ep, est = estimator_params[i], estimator_state[i]
+        wrench[:] = 0.0
+        reference[:] = np.nan
+        d_hat[:] = 0.0
+        has_mass, mass_estimate = False, np.nan
+        has_sp, sp_stamp, sp_roll, sp_pitch, sp_yaw = False, 0, 0.0, 0.0, 0.0
+        thrust_sp = 0.0
+        has_terms, terms_stamp, z8, bracket = False, 0, 0.0, 0.0
+        for tick in range(last_tick + 1):
+            stamp_ns = tick * tick_ns
+            plant_kernel.begin_tick(pp, ps, pi, es, ek, ev, stamp_ns)
+            plant_kernel.odometry(ps, odom)
+            if tick == last_tick:
+                _record(rows[i, tick if record else 0], pp, ps, pi, mass_estimate, wrench,
+                        reference, d_hat)
+                break
+            if has_estimator[i] and tick % estimator_every == 0:
+                mass_estimate = position_kernel.estimator_step(
+                    ep, est, stamp_ns, odom, has_terms, terms_stamp, z8, bracket)
+                has_mass = True
+                attitude_kernel.set_hover_thrust(ap, ast, mass_estimate * gravity_m_s2)
+            if tick % position_every == 0:
+                position_kernel.position_step(qp, qs, qn, qv, qt, stamp_ns, odom, has_mass,
+                                              mass_estimate, out)
+                has_sp, sp_stamp = True, stamp_ns
+                sp_roll = out[position_kernel.O_ROLL]
+                sp_pitch = out[position_kernel.O_PITCH]
+                sp_yaw = out[position_kernel.O_YAW]
+                thrust_sp = out[position_kernel.O_THRUST]
+                if out[position_kernel.O_HAS_TERMS] != 0.0:
+                    has_terms, terms_stamp = True, stamp_ns
+                    z8 = out[position_kernel.O_Z8]
+                    bracket = out[position_kernel.O_BRACKET_Z]
+                for c in range(3):
+                    reference[c] = odom[c] + out[position_kernel.O_ERRORS + c]
+                    d_hat[c] = out[position_kernel.O_D_HAT + c]
+            attitude_kernel.attitude_step(ap, ast, stamp_ns, odom, has_sp, sp_stamp, sp_roll,
+                                          sp_pitch, sp_yaw, has_sp, sp_stamp, thrust_sp,
+                                          wrench)
+            if has_estimator[i]:
+                position_kernel.estimator_add_wrench(ep, est, stamp_ns, wrench[0], odom)
+            if record:
+                _record(rows[i, tick], pp, ps, pi, mass_estimate, wrench, reference, d_hat)
+            plant_kernel.end_tick(pp, ps, pi, wrench[0], wrench[1], wrench[2], wrench[3])
