@@ -83,6 +83,8 @@ from fo_attitude_controller.fractional import (BackwardDifference, BackwardEuler
                                                Identity, OustaloupOperator)
 from fo_attitude_controller.stage import AttitudeStage
 
+from quad_sim.batch.rotations import quaternion_to_euler
+
 # -- parameter row ----------------------------------------------------------------
 P_TIMEOUT_NS = 0
 P_LOOPS = 1
@@ -427,13 +429,7 @@ def attitude_step(params, state, stamp_ns, odom13, has_attitude_sp, attitude_sp_
         A setpoint, attitude or rate is NaN or infinite; the state is untouched.
     """
     qx, qy, qz, qw = odom13[3], odom13[4], odom13[5], odom13[6]
-    # quaternion_to_euler, pitch sine clamped to [-1, 1] as max(-1, min(1, s)).
-    roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
-    sin_pitch = 2.0 * (qw * qy - qz * qx)
-    sin_pitch = sin_pitch if sin_pitch < 1.0 else 1.0
-    sin_pitch = sin_pitch if sin_pitch > -1.0 else -1.0
-    pitch = math.asin(sin_pitch)
-    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    roll, pitch, yaw = quaternion_to_euler(qx, qy, qz, qw)
     stale = (not has_attitude_sp or not has_thrust_sp
              or stamp_ns - min(attitude_sp_stamp_ns, thrust_sp_stamp_ns)
              > np.int64(params[P_TIMEOUT_NS]))

@@ -35,6 +35,7 @@ from numba import njit
 
 from quad_common.rotations import unit_quaternion
 
+from quad_sim.batch.rotations import rotation_matrix
 from quad_sim.payload import DROP_TOLERANCE_KG, FlowProfile, FlowProfileError
 from quad_sim.simulator import DisturbanceForce, PayloadDrop, PayloadFlow
 
@@ -402,13 +403,8 @@ def odometry(state, out13):
     out13[4] = y / norm
     out13[5] = z / norm
     out13[6] = w / norm
-    # rotations.quaternion_to_matrix, then R^T v.
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-    r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-    r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+    # rotate_world_to_body: R^T v.
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_matrix(x, y, z, w)
     vx, vy, vz = state[3], state[4], state[5]
     out13[7] = r00 * vx + r10 * vy + r20 * vz
     out13[8] = r01 * vx + r11 * vy + r21 * vz

@@ -68,6 +68,8 @@ from mass_estimator.hover_thrust_kf import HoverThrustKalmanFilter
 from mass_estimator.lyapunov import LyapunovMassEstimator
 from mass_estimator.stage import EstimatorStage
 
+from quad_sim.batch.rotations import quaternion_to_euler, rotation_matrix
+
 __all__ = [
     'PositionArrays',
     'estimator_add_wrench',
@@ -448,19 +450,6 @@ def _wrap(angle_rad):
 
 
 @njit(cache=True)
-def _quaternion_to_euler(x, y, z, w):
-    """``quad_common.rotations.quaternion_to_euler``: ZYX (roll, pitch, yaw), rad."""
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    sin_pitch = 2.0 * (w * y - z * x)
-    # max(-1.0, min(1.0, s)) as Python evaluates it.
-    clamped = sin_pitch if sin_pitch < 1.0 else 1.0
-    clamped = clamped if clamped > -1.0 else -1.0
-    pitch = math.asin(clamped)
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return roll, pitch, yaw
-
-
-@njit(cache=True)
 def _decoded_attitude(roll_rad, pitch_rad, yaw_rad):
     """Euler -> quaternion -> unit quaternion -> Euler, the attitude node's decoding.
 
@@ -476,18 +465,16 @@ def _decoded_attitude(roll_rad, pitch_rad, yaw_rad):
     z = cr * cp * sy - sr * sp * cy
     w = cr * cp * cy + sr * sp * sy
     norm = math.sqrt(x * x + y * y + z * z + w * w)
-    return _quaternion_to_euler(x / norm, y / norm, z / norm, w / norm)
+    return quaternion_to_euler(x / norm, y / norm, z / norm, w / norm)
 
 
 @njit(cache=True)
 def _body_to_world(x, y, z, w, vx, vy, vz):
-    """``rotate_body_to_world``: R(q) v with R as ``quaternion_to_matrix`` builds it."""
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    return ((1.0 - 2.0 * (yy + zz)) * vx + 2.0 * (xy - wz) * vy + 2.0 * (xz + wy) * vz,
-            2.0 * (xy + wz) * vx + (1.0 - 2.0 * (xx + zz)) * vy + 2.0 * (yz - wx) * vz,
-            2.0 * (xz - wy) * vx + 2.0 * (yz + wx) * vy + (1.0 - 2.0 * (xx + yy)) * vz)
+    """``rotate_body_to_world``: R(q) v, m/s."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_matrix(x, y, z, w)
+    return (r00 * vx + r01 * vy + r02 * vz,
+            r10 * vx + r11 * vy + r12 * vz,
+            r20 * vx + r21 * vy + r22 * vz)
 
 
 @njit(cache=True)
@@ -821,7 +808,7 @@ def position_step(params, state, setpoint_ns, setpoint_values, trajectory_points
     qx, qy, qz, qw = odom13[3], odom13[4], odom13[5], odom13[6]
     position = odom13[0:3]
     velocity = _body_to_world(qx, qy, qz, qw, odom13[7], odom13[8], odom13[9])
-    roll, pitch, yaw = _quaternion_to_euler(qx, qy, qz, qw)
+    roll, pitch, yaw = quaternion_to_euler(qx, qy, qz, qw)
     if state[S_HOLDING_FIRST] == 0.0:
         # Before any setpoint, hold where the vehicle is (it rests on the ground).
         box = P_BOX
@@ -886,7 +873,7 @@ def estimator_add_wrench(params, state, stamp_ns, thrust_n, odom13):
         raise ValueError('wrench commands must come in increasing stamp order')
     if count >= params[EP_WINDOW_CAPACITY]:
         raise ValueError('more wrench commands between two steps than the window holds')
-    roll, pitch, _ = _quaternion_to_euler(odom13[3], odom13[4], odom13[5], odom13[6])
+    roll, pitch, _ = quaternion_to_euler(odom13[3], odom13[4], odom13[5], odom13[6])
     if count == 0.0:
         state[ES_FIRST_WRENCH_NS] = stamp_ns
     state[ES_LAST_WRENCH_NS] = stamp_ns
