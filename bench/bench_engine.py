@@ -15,10 +15,17 @@ The experiment (issue #8 item 1): from hover/rest, a position step to
   FOPI/FOPD attitude cascade (Oustaloup), integral backstepping, Lyapunov
   mass estimator, the 6-DOF plant with rotor lag, ground contact and
   variable mass in 2 RK4 substeps per tick.
-* batched: ``--vehicles N`` independent vehicles; vehicle-steps per second
-  of flying them all (one process), the tuner's/Monte Carlo's case; then
-  the numpy floor at that batch size (:func:`numpy_floor`): what batching
-  the vehicles as arrays could reach.
+* compiled: :class:`quad_sim.batch.engine.BatchRun` flies the same
+  ``OfflineRun`` (its rows equal ``OfflineRun.run``'s float for float,
+  ``test_batch_engine.py``) in numba-compiled kernels: one vehicle, and
+  ``--vehicles N`` vehicles in one batch (the tuner's / Monte Carlo's case).
+  The flight's CPU time is the figure; building the ``OfflineRun`` objects
+  and packing them (Python, once per batch) and the first call's compile or
+  cache load are reported beside it.
+* sequential: the same ``N`` vehicles one after the other on the Python
+  engine (``run_many``), and the numpy floor at that batch size
+  (:func:`numpy_floor`): what batching the vehicles as numpy arrays could
+  reach (why the kernels are compiled).
 
 Each side's steps/s is the best of ``--repeats`` interleaved runs, in CPU
 time of this (single-threaded) process, so that the other work on a shared
@@ -84,6 +91,44 @@ def engine_run(profile: cProfile.Profile | None = None) -> tuple[float, np.ndarr
     start = time.process_time()
     trajectory = run.run() if profile is None else profile.runcall(run.run)
     return time.process_time() - start, trajectory.position_m[-1]
+
+
+def compiled_runs(vehicles: int, repeats: int) -> dict:
+    """The experiment for ``vehicles`` vehicles in one compiled batch: CPU times, finals.
+
+    ``set_up_s``: building the ``OfflineRun`` objects and packing them;
+    ``first_call_s``: the first flight including numba's compile (or its
+    cache load); ``fly_s``: the best of ``repeats`` flights after it, with
+    the whole trajectory recorded (``record=True``, what ``OfflineRun.run``
+    returns) and with the last row only.
+    """
+    from quad_common.config import load_vehicle
+    from quad_sim.batch.engine import BatchRun
+    from quad_sim.engine import OfflineRun
+    from quad_sim.scenario import load_scenario
+    vehicle = load_vehicle()
+    scenario = load_scenario('constant_mass', vehicle)
+    start = time.process_time()
+    batch = BatchRun([OfflineRun(scenario, 'fo_ib', duration_s=DURATION_S, vehicle=vehicle)
+                      for _ in range(vehicles)])
+    set_up_s = time.process_time() - start
+    start = time.process_time()
+    batch.run()
+    first_call_s = time.process_time() - start
+
+    def best(record: bool) -> tuple[float, np.ndarray]:
+        times, finals = [], None
+        for _ in range(repeats):
+            start = time.process_time()
+            flown = batch.run(record=record)
+            times.append(time.process_time() - start)
+            finals = flown.position_m[:, -1]
+        return min(times), finals
+
+    fly_s, finals = best(True)
+    last_only_s, _ = best(False)
+    return {'vehicles': vehicles, 'set_up_s': set_up_s, 'first_call_s': first_call_s,
+            'fly_s': fly_s, 'fly_last_row_only_s': last_only_s, 'finals': finals}
 
 
 def batched_run(vehicles: int) -> tuple[float, np.ndarray]:
@@ -168,29 +213,56 @@ def main(argv=None) -> int:
         en.append(engine_run())
     rp_wall, rp_final = min(rp, key=lambda r: r[0])
     en_wall, en_final = min(en, key=lambda r: r[0])
-    result = {'steps': STEPS, 'rotorpy_steps_per_s': STEPS / rp_wall,
+    rotorpy_rate = STEPS / rp_wall
+    result = {'steps': STEPS, 'rotorpy_steps_per_s': rotorpy_rate,
               'engine_steps_per_s': STEPS / en_wall, 'ratio': rp_wall / en_wall,
               'rotorpy_final_m': rp_final.tolist(), 'engine_final_m': en_final.tolist()}
-    print(f'{"":34s}{"steps/s":>10s}{"x rotorpy":>11s}   final position m')
-    print(f'{"rotorpy Multirotor + SE3Control":34s}{result["rotorpy_steps_per_s"]:10.0f}'
+    print(f'{"":40s}{"steps/s":>12s}{"x rotorpy":>11s}   final position m')
+    print(f'{"rotorpy Multirotor + SE3Control":40s}{rotorpy_rate:12.0f}'
           f'{1.0:11.2f}   {np.round(rp_final, 3)}')
-    print(f'{"offline engine, fo_ib, 1 vehicle":34s}{result["engine_steps_per_s"]:10.0f}'
+    print(f'{"offline engine (Python), 1 vehicle":40s}{result["engine_steps_per_s"]:12.0f}'
           f'{result["ratio"]:11.2f}   {np.round(en_final, 3)}')
+    batches = [1] + ([args.vehicles] if args.vehicles > 1 else [])
+    compiled = {n: compiled_runs(n, args.repeats) for n in batches}
+    for n, c in compiled.items():
+        rate = n * STEPS / c['fly_s']
+        label = f'compiled batch engine, {n} vehicle' + ('s' if n > 1 else '')
+        error = float(np.max(np.abs(c['finals'] - np.asarray(TARGET_M))))
+        print(f'{label:40s}{rate:12.0f}{rate / rotorpy_rate:11.2f}   '
+              + (f'{np.round(c["finals"][0], 3)}' if n == 1 else
+                 f'(vehicle-steps/s; worst final error {error:.3g} m)'))
+    for n, c in compiled.items():
+        print(f'  {n:3d} vehicle(s): set-up (OfflineRun objects + packing) {c["set_up_s"]:.3f} s, '
+              f'first flight (compile or cache load) {c["first_call_s"]:.2f} s, flight '
+              f'{c["fly_s"] * 1e3:.1f} ms ({c["fly_last_row_only_s"] * 1e3:.1f} ms keeping the '
+              f'last row only); all three: '
+              f'{n * STEPS / (c["set_up_s"] + c["first_call_s"] + c["fly_s"]):.0f} '
+              f'vehicle-steps/s')
+    one = compiled[1]
+    result.update(compiled_steps_per_s=STEPS / one['fly_s'],
+                  compiled_ratio=STEPS / one['fly_s'] / rotorpy_rate,
+                  compiled_vs_python=en_wall / one['fly_s'],
+                  compiled={n: {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                                for k, v in c.items()} for n, c in compiled.items()})
+    if args.vehicles > 1:
+        c = compiled[args.vehicles]
+        rate = args.vehicles * STEPS / c['fly_s']
+        result.update(batch_vehicles=args.vehicles, batch_vehicle_steps_per_s=rate,
+                      batch_ratio=rate / rotorpy_rate,
+                      batch_max_final_error_m=float(np.max(np.abs(
+                          c['finals'] - np.asarray(TARGET_M)))))
     if args.vehicles:
         wall, finals = batched_run(args.vehicles)
         rate = args.vehicles * STEPS / wall
-        result.update(batch_vehicles=args.vehicles, batch_vehicle_steps_per_s=rate,
-                      batch_ratio=rate / result['rotorpy_steps_per_s'],
-                      batch_max_final_error_m=float(np.max(np.abs(
-                          np.asarray(finals) - np.asarray(TARGET_M)))))
-        print(f'{f"offline engine, {args.vehicles} vehicles":34s}{rate:10.0f}'
-              f'{result["batch_ratio"]:11.2f}   (vehicle-steps/s; worst final error '
-              f'{result["batch_max_final_error_m"]:.3g} m)')
+        result.update(sequential_vehicle_steps_per_s=rate)
+        print(f'{f"offline engine (Python), {args.vehicles} vehicles one by one":40s}'
+              f'{rate:12.0f}{rate / rotorpy_rate:11.2f}   (vehicle-steps/s)')
     if args.vehicles:
         floor = numpy_floor(args.vehicles)
         result.update(floor)
         budget_us = args.vehicles / 500_000 * 1e6
-        print(f'\nnumpy batching floor at {args.vehicles} vehicles: one array operation on '
+        print(f'\nwhy the batch is compiled: numpy batching floor at {args.vehicles} vehicles: '
+              f'one array operation on '
               f'({args.vehicles},) floats costs {floor["numpy_op_us"]:.2f} us, so the goal '
               f'(500,000 vehicle-steps/s = {budget_us:.0f} us per batched step) allows '
               f'{budget_us / floor["numpy_op_us"]:.0f} array operations per step.')

@@ -70,13 +70,14 @@ def summary_rows(r: dict) -> list[tuple]:
     """(benchmark, measured, baseline in the same invocation, ratio, goal)."""
     rows = []
     e = r['engine']['figures']
-    rows.append(('offline engine vs rotorpy, 1 vehicle (steps/s, CPU time)',
-                 _f(e['engine_steps_per_s']), f'rotorpy {_f(e["rotorpy_steps_per_s"])}',
-                 f'{e["ratio"]:.1f}x', '>= 20x'))
+    rotorpy = f'rotorpy {_f(e["rotorpy_steps_per_s"])}'
+    rows.append(('compiled batch engine vs rotorpy, 1 vehicle (steps/s, CPU time)',
+                 _f(e['compiled_steps_per_s']), rotorpy, f'{e["compiled_ratio"]:.0f}x', '>= 20x'))
+    rows.append(('offline engine (Python) vs rotorpy, 1 vehicle (steps/s, CPU time)',
+                 _f(e['engine_steps_per_s']), rotorpy, f'{e["ratio"]:.1f}x', ''))
     if 'batch_vehicle_steps_per_s' in e:
-        rows.append((f'offline engine, {e["batch_vehicles"]} vehicles (vehicle-steps/s)',
-                     _f(e['batch_vehicle_steps_per_s']),
-                     f'rotorpy {_f(e["rotorpy_steps_per_s"])}', f'{e["batch_ratio"]:.1f}x',
+        rows.append((f'compiled batch engine, {e["batch_vehicles"]} vehicles (vehicle-steps/s)',
+                     _f(e['batch_vehicle_steps_per_s']), rotorpy, f'{e["batch_ratio"]:.0f}x',
                      '>= 500,000 vehicle-steps/s'))
     ls = r['lockstep']['figures']
     ev, st = ls['best']['events'], ls['best']['single']

@@ -35,7 +35,9 @@ tuning:
     moment_requirement: {band_deg: 0.2, within_s: 1.0}
     moment_weight: 0.0
     # Optional full closed loop: the scenario with the whole controller set
-    # on the offline engine, per candidate (not vectorised: ~1 s each).
+    # on the offline engine, the population in one compiled batch (6 s of
+    # constant_mass: 9 ms per candidate, against 22 ms for the attitude
+    # experiments; 149 ms each on the Python engine; measured 2026-12-15).
     position_step:
       enabled: false
       scenario: constant_mass

@@ -10,6 +10,8 @@ the problem, so that a typo fails at start-up before anything flies.
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 import os
 from dataclasses import dataclass, fields
@@ -55,9 +57,17 @@ def load_yaml_file(path: Path | str) -> Any:
     except OSError as exc:
         raise ConfigError(path, '', f'cannot read file ({exc.strerror})') from exc
     try:
-        return yaml.safe_load(text)
+        return copy.deepcopy(_parsed_yaml(text))
     except yaml.YAMLError as exc:
         raise ConfigError(path, '', f'not valid YAML: {exc}') from exc
+
+
+@functools.lru_cache(maxsize=64)
+def _parsed_yaml(text: str) -> Any:
+    # Keyed by the text, so an edited file is parsed again. Why: building an
+    # offline run reads the same parameter file once per node, and a tuner
+    # or Monte Carlo batch builds hundreds of runs; parsing was 2/3 of that.
+    return yaml.safe_load(text)
 
 
 def _section(path: Path, data: Any, name: str) -> Mapping[str, Any]:

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from quad_common.config import ConfigError, load_schedule, load_vehicle
+from quad_common.config import ConfigError, load_schedule, load_vehicle, load_yaml_file
 from quad_common.rotations import (euler_to_quaternion, quaternion_to_euler,
                                    quaternion_to_matrix, rotate_body_to_world,
                                    rotate_world_to_body, wrap_angle)
@@ -76,6 +76,22 @@ def test_malformed_yaml_and_missing_file(tmp_path):
         load_vehicle(bad)
     with pytest.raises(ConfigError, match='cannot read file'):
         load_vehicle(tmp_path / 'absent.yaml')
+
+
+def test_yaml_parse_cache_sees_edits_and_hands_out_copies(tmp_path):
+    # load_yaml_file memoises parses by the file's text (hundreds of offline
+    # runs read the same parameter file): an edit must be seen at once, and a
+    # caller changing its result must not change the next caller's.
+    path = tmp_path / 'params.yaml'
+    path.write_text('a: {b: 1}\n')
+    first = load_yaml_file(path)
+    first['a']['b'] = 99
+    assert load_yaml_file(path) == {'a': {'b': 1}}
+    path.write_text('a: {b: 2}\n')
+    assert load_yaml_file(path) == {'a': {'b': 2}}
+    path.write_text('a: {b: [unclosed\n')
+    with pytest.raises(ConfigError, match='not valid YAML'):
+        load_yaml_file(path)
 
 
 def test_euler_quaternion_round_trip_and_matrix_column_is_eq3():

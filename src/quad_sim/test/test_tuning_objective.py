@@ -203,3 +203,24 @@ def test_chattering_loop_is_penalised():
     assert ev.itae[1, col] < 2.0 * ev.itae[0, col]          # the ITAE alone would miss it
     # The penalty outweighs that experiment's ITAE by far.
     assert obj.penalties.chatter_per_n_m * ev.torque_variation[1, col] > 10.0 * ev.itae[1, col]
+
+
+@pytest.mark.parametrize('controller', CONTROLLERS)
+def test_position_term_of_the_compiled_batch_equals_the_python_engine(controller):
+    """``position_step`` on: the population's batch gives each candidate's own ITAE."""
+    base = objective(controller)
+    cfg = load_tuning_config(vehicle=base.vehicle)
+    position_step = dataclasses.replace(cfg.experiment.position_step, enabled=True,
+                                        duration_s=3.0)
+    cfg = dataclasses.replace(cfg, experiment=dataclasses.replace(
+        cfg.experiment, position_step=position_step))
+    obj = AttitudeObjective(controller, cfg, vehicle=base.vehicle)
+    x = candidates(controller, 2)
+    batched = obj.evaluate(x)
+    for i in range(len(x)):
+        alone = obj.position_itae(x[i])           # the Python OfflineRun
+        assert batched.position_itae[i] == alone, f'candidate {i}'
+        assert_same(batched, evaluate_scalar(obj, x[i]), i, f'{controller} candidate {i}')
+    # A step of about 1 m flown for 3 s: a positive, finite ITAE, different per candidate.
+    assert np.all(np.isfinite(batched.position_itae)) and np.all(batched.position_itae > 0)
+    assert len(set(batched.position_itae.tolist())) == len(x)

@@ -98,12 +98,13 @@ class TuningSpace:
 
 @dataclass(frozen=True)
 class PositionStepConfig:
-    """Optional full closed-loop term: a scenario on the offline engine, per candidate.
+    """Optional full closed-loop term: a scenario on the offline engine, every candidate.
 
-    Not vectorised (each candidate flies the scenario with the whole
-    controller set, position controller and estimator included), so it is
-    off by default; ``weight`` times the ITAE of the position-error norm
-    (m s^2) is added to the cost.
+    Each candidate flies the scenario with the whole controller set,
+    position controller and estimator included; the population flies as one
+    compiled batch (:mod:`quad_sim.batch`). Off by default (the shipped gains
+    were tuned without it); ``weight`` times the ITAE of the position-error
+    norm (m s^2) is added to the cost.
     """
 
     enabled: bool = False

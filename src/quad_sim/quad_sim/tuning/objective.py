@@ -16,7 +16,8 @@ experiment's payload, on the 500 Hz schedule of DESIGN.md section 4:
   controllers must meet the same disturbance rejection, and the ITAE of the
   steps decides;
 * optionally (``position_step``) a scenario with the whole controller set on
-  the offline engine, per candidate (not vectorised).
+  the offline engine: the population in one compiled batch
+  (:mod:`quad_sim.batch`), the same flights as the Python engine's.
 
 The collective thrust is ``m g / (cos(phi) cos(theta))`` of the measured
 attitude, as in ``test_closed_loop_attitude.py``. Every experiment is flown
@@ -398,7 +399,7 @@ class AttitudeObjective:
         terms = self._simulate(specs)
         shaped = [a.reshape(n, n_exp) for a in terms]
         if self.experiment.position_step.enabled:
-            position = np.array([self.position_itae(xi) for xi in x])
+            position = self.position_itaes(x)
         else:
             position = np.full(n, math.nan)
         cost = combine_cost(*shaped, position, self.experiments, self.experiment,
@@ -473,26 +474,52 @@ class AttitudeObjective:
         return itae, ~alive, last_good, rotor_sat, torque_sat, excess, variation
 
     # -- optional full closed loop ------------------------------------------------
-    def position_itae(self, x) -> float:
-        """ITAE of the position-error norm, m s^2, of the ``position_step`` scenario.
-
-        The whole controller set (``fo_ib`` for fopid, ``pid`` for pid) on
-        the offline engine, with the candidate's attitude parameters; one
-        candidate per call (not vectorised).
-        """
+    def _position_run(self, x):
+        """The ``position_step`` scenario's OfflineRun with candidate ``x``'s attitude parameters."""
         from quad_sim.engine import OfflineRun
         from quad_sim.scenario import load_scenario
 
         cfg = self.experiment.position_step
         if self._scenario is None:
             self._scenario = load_scenario(cfg.scenario, self.vehicle)
-        run = OfflineRun(self._scenario, CONTROLLER_SET[self.controller], cfg.duration_s,
-                         vehicle=self.vehicle, schedule=self.schedule,
-                         overrides={'attitude_controller': self.space.parameters(x)})
-        traj = run.run()
-        error = np.linalg.norm(traj.reference_m - traj.position_m, axis=1)
-        value = itae_trapezoid(traj.time_s, error, 0.0)
-        return value if math.isfinite(value) else math.nan
+        return OfflineRun(self._scenario, CONTROLLER_SET[self.controller], cfg.duration_s,
+                          vehicle=self.vehicle, schedule=self.schedule,
+                          overrides={'attitude_controller': self.space.parameters(x)})
+
+    def position_itae(self, x) -> float:
+        """ITAE of the position-error norm, m s^2, of the ``position_step`` scenario.
+
+        The whole controller set (``fo_ib`` for fopid, ``pid`` for pid) on
+        the Python offline engine, with the candidate's attitude parameters;
+        one candidate (the reference of :meth:`position_itaes`).
+        """
+        trajectory = self._position_run(x).run()
+        return _position_itae(trajectory.time_s, trajectory.reference_m, trajectory.position_m)
+
+    def position_itaes(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`position_itae` of every candidate of ``x`` (n, d), one compiled batch.
+
+        :class:`~quad_sim.batch.engine.BatchRun` flies the same OfflineRuns
+        float for float; a vehicle it cannot fly (rotor lag) is flown on the
+        Python engine instead, with the same result.
+        """
+        from quad_sim.batch.engine import BatchRun
+
+        runs = [self._position_run(xi) for xi in x]
+        try:
+            batch = BatchRun(runs)
+        except NotImplementedError:
+            return np.array([self.position_itae(xi) for xi in x])
+        flown = batch.run()
+        return np.array([_position_itae(flown.time_s, flown.reference_m[i], flown.position_m[i])
+                         for i in range(len(runs))])
+
+
+def _position_itae(time_s: np.ndarray, reference_m: np.ndarray, position_m: np.ndarray) -> float:
+    """ITAE of the position-error norm, m s^2 (NaN if not finite)."""
+    error = np.linalg.norm(reference_m - position_m, axis=1)
+    value = itae_trapezoid(time_s, error, 0.0)
+    return value if math.isfinite(value) else math.nan
 
 
 def evaluate_scalar(objective: AttitudeObjective, x) -> Evaluation:
