@@ -1,4 +1,4 @@
-"""quad_sim.batch.attitude_kernel against the AttitudeStage of real offline runs.
+"""fo_attitude_controller.kernel against the AttitudeStage of real offline runs.
 
 Each recording flies an :class:`~quad_sim.engine.OfflineRun` with the stage's
 ``step`` and ``set_hover_thrust`` logged; the kernel, packed from a copy of
@@ -15,10 +15,10 @@ import numba
 import numpy as np
 import pytest
 
+from fo_attitude_controller import kernel
 from fo_attitude_controller.cascade import NonFiniteInputError
 from fo_attitude_controller.fractional import FractionalOperator
 from quad_common.config import load_vehicle
-from quad_sim.batch import attitude_kernel as kernel
 from quad_sim.engine import OfflineRun
 from quad_sim.scenario import load_scenario
 

@@ -1,4 +1,4 @@
-"""quad_sim.batch.position_kernel against the stages of real offline runs.
+"""ib_position_controller.kernel and mass_estimator.kernel against the stages of real offline runs.
 
 Each case flies an :class:`~quad_sim.engine.OfflineRun`, logging every call
 of ``PositionStage.step``, ``EstimatorStage.step`` and
@@ -14,11 +14,12 @@ import numpy as np
 import pytest
 from numba import njit
 
+from ib_position_controller import kernel as pk
 from ib_position_controller.stage import InvalidSetpoint
+from mass_estimator import kernel as ek
 from quad_common.config import load_schedule, load_vehicle
 from quad_common.rotations import euler_to_quaternion
-from quad_sim.batch import position_kernel as pk
-from quad_sim.engine import OfflineRun, build_controller_set, decoded_attitude_setpoint
+from quad_sim.engine import OfflineRun, build_controller_set
 from quad_sim.scenario import load_scenario
 
 
@@ -44,7 +45,7 @@ def _log_position_steps(stage, calls: list) -> None:
     def logged(stamp_ns, odometry, mass_estimate_kg):
         result = step(stamp_ns, odometry, mass_estimate_kg)
         command = result.command
-        rpy = decoded_attitude_setpoint(stamp_ns, command.attitude_setpoint_rpy_rad)[1]
+        rpy = command.attitude_setpoint_rpy_rad
         terms = command.altitude_terms
         z_terms = (math.nan,) * 3 if terms is None else (terms.z8_m_s, terms.bracket_z_m_s2,
                                                          terms.z7_m)
@@ -117,7 +118,7 @@ def _flown(vehicle, scenario, controller_set, duration_s, extra_setpoints=False,
         _queue_extra_setpoints(run.stages.position)
     packed = pk.pack_position(run.stages.position)
     estimator = run.stages.estimator
-    packed_estimator = None if estimator is None else pk.pack_estimator(estimator)
+    packed_estimator = None if estimator is None else ek.pack_estimator(estimator)
     position_calls, estimator_calls = [], []
     _log_position_steps(run.stages.position, position_calls)
     if estimator is not None:
@@ -138,11 +139,11 @@ def _replay_estimator(params, state, calls) -> None:
     for call in calls:
         if call[0]:
             stamp_ns, odom13, has_terms, terms_ns, z8, bracket, mass_kg = call[1:]
-            assert pk.estimator_step(params, state, stamp_ns, odom13, has_terms, terms_ns, z8,
+            assert ek.estimator_step(params, state, stamp_ns, odom13, has_terms, terms_ns, z8,
                                      bracket) == mass_kg, stamp_ns
             steps += 1
         else:
-            pk.estimator_add_wrench(params, state, *call[1:])
+            ek.estimator_add_wrench(params, state, *call[1:])
     return steps
 
 
@@ -182,8 +183,7 @@ def test_first_odometry_outside_the_box_is_clipped(vehicle, controller_set):
         command = stage.step(stamp_ns, _odometry(odom13), mass_kg if has_mass else None).command
         pk.position_step(*packed, stamp_ns, odom13, has_mass, mass_kg, out)
         assert out[pk.O_THRUST] == command.thrust_n
-        assert out[pk.O_ROLL:pk.O_YAW + 1].tolist() == list(decoded_attitude_setpoint(
-            stamp_ns, command.attitude_setpoint_rpy_rad)[1])
+        assert out[pk.O_ROLL:pk.O_YAW + 1].tolist() == list(command.attitude_setpoint_rpy_rad)
         assert out[pk.O_ERRORS:pk.O_ERRORS + 3].tolist() == list(command.tracking_errors_m)
     assert packed.state[pk.S_HOLD_POSITION] == 0.5
 
@@ -199,7 +199,7 @@ def test_two_vehicles_in_one_batch(vehicle):
     assert batch.state.shape[0] == 2 and batch.setpoint_ns.shape[1] == 6
     estimator_params, estimator_state = (np.stack(arrays) for arrays in
                                          zip(ib_estimator, slow_estimator))
-    assert estimator_params[0, pk.EP_GAMMA] != estimator_params[1, pk.EP_GAMMA]
+    assert estimator_params[0, ek.EP_GAMMA] != estimator_params[1, ek.EP_GAMMA]
     out = np.empty((2, pk.POSITION_OUT_SIZE))
     for k in range(len(ib_calls)):
         for row, calls in enumerate((ib_calls, pid_calls)):
@@ -219,25 +219,25 @@ def test_refusals(vehicle):
     with pytest.raises(ValueError, match='not stepped'):
         pk.pack_position(run.stages.position)
     with pytest.raises(ValueError, match='holding no wrench command'):
-        pk.pack_estimator(run.stages.estimator)
+        ek.pack_estimator(run.stages.estimator)
     odom13 = np.zeros(13)
     odom13[6] = 1.0
     odom13[7] = math.nan
     with pytest.raises(ValueError, match='non-finite'):      # as check_inputs
         pk.position_step(*packed, 0, odom13, True, 25.0, np.empty(pk.POSITION_OUT_SIZE))
-    params, state = pk.pack_estimator(OfflineRun(load_scenario('constant_mass', vehicle),
+    params, state = ek.pack_estimator(OfflineRun(load_scenario('constant_mass', vehicle),
                                                  'fo_ib', vehicle=vehicle).stages.estimator)
     with pytest.raises(ValueError, match='non-finite'):      # as LyapunovMassEstimator.update
-        pk.estimator_step(params, state, 0, odom13, True, 0, math.inf, 9.81)
-    params, state = pk.pack_estimator(OfflineRun(
+        ek.estimator_step(params, state, 0, odom13, True, 0, math.inf, 9.81)
+    params, state = ek.pack_estimator(OfflineRun(
         load_scenario('constant_mass', vehicle), 'fo_ib', vehicle=vehicle,
         estimator='kalman').stages.estimator)
     odom13[7] = 0.0
-    pk.estimator_add_wrench(params, state, 10, 245.0, odom13)
+    ek.estimator_add_wrench(params, state, 10, 245.0, odom13)
     with pytest.raises(ValueError, match='increasing stamp order'):   # the window replaces
-        pk.estimator_add_wrench(params, state, 10, 245.0, odom13)
+        ek.estimator_add_wrench(params, state, 10, 245.0, odom13)
     with pytest.raises(ValueError, match='outside the period'):       # the window keeps it
-        pk.estimator_step(params, state, 10, odom13, False, 0, 0.0, 0.0)
+        ek.estimator_step(params, state, 10, odom13, False, 0, 0.0, 0.0)
 
 
 @njit
@@ -252,7 +252,7 @@ def _replay_loop(params, state, setpoint_ns, setpoint_values, points, stamps, od
 def _estimator_loop(params, state, stamps, odometry, has_terms, terms_ns, z8, bracket):
     total = 0.0
     for k in range(stamps.size):
-        total += pk.estimator_step(params, state, stamps[k], odometry[k], has_terms[k],
+        total += ek.estimator_step(params, state, stamps[k], odometry[k], has_terms[k],
                                    terms_ns[k], z8[k], bracket[k])
     return total
 

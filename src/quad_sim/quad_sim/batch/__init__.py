@@ -2,14 +2,22 @@
 
 :mod:`quad_sim.engine` steps the very objects the nodes run, one vehicle
 at a time in Python. This package flies the same closed loop for a batch
-of vehicles in numba-compiled code. Each kernel module mirrors one of the
-engine's objects, tick for tick and float for float:
+of vehicles in numba-compiled code. Each kernel mirrors one of the
+engine's objects, tick for tick and float for float, and lives beside it
+(DESIGN.md section 1: the controller math stays in its package):
 
 * :mod:`.plant_kernel`: :class:`quad_sim.simulator.SimulatorCore` (its
   :class:`~quad_sim.plant.Plant`, event queue and mixer; ideal motors);
-* :mod:`.attitude_kernel`: :class:`fo_attitude_controller.stage.AttitudeStage`;
-* :mod:`.position_kernel`: :class:`ib_position_controller.stage.PositionStage`
-  and :class:`mass_estimator.stage.EstimatorStage` (Lyapunov law).
+* :mod:`fo_attitude_controller.kernel`:
+  :class:`~fo_attitude_controller.stage.AttitudeStage`;
+* :mod:`ib_position_controller.kernel`:
+  :class:`~ib_position_controller.stage.PositionStage`;
+* :mod:`mass_estimator.kernel`: :class:`~mass_estimator.stage.EstimatorStage`
+  (Lyapunov law and Kalman filter);
+* :mod:`quad_common.kernel_math`: the rotations they share.
+
+:mod:`.engine` packs the objects of :class:`~quad_sim.engine.OfflineRun`
+and flies them (:class:`~quad_sim.batch.engine.BatchRun`).
 
 Conventions shared by the kernels:
 

@@ -25,10 +25,17 @@ from __future__ import annotations
 
 from typing import NamedTuple, Sequence
 
+import math
+
 import numba
 import numpy as np
 
-from quad_sim.batch import attitude_kernel, plant_kernel, position_kernel
+from fo_attitude_controller import kernel as attitude_kernel
+from ib_position_controller import kernel as position_kernel
+from mass_estimator import kernel as estimator_kernel
+from quad_common.kernel_math import euler_to_quaternion, quaternion_to_euler
+
+from quad_sim.batch import plant_kernel
 from quad_sim.engine import OfflineRun
 
 #: Columns of a recorded row (:attr:`BatchTrajectory.rows`).
@@ -136,10 +143,10 @@ def _pack(run: OfflineRun) -> tuple:
     attitude = attitude_kernel.pack_attitude(run.stages.attitude)
     position = position_kernel.pack_position(run.stages.position)
     if run.stages.estimator is None:
-        estimator = (np.zeros(position_kernel.ESTIMATOR_PARAMS_SIZE),
-                     np.zeros(position_kernel.ESTIMATOR_STATE_SIZE), False)
+        estimator = (np.zeros(estimator_kernel.ESTIMATOR_PARAMS_SIZE),
+                     np.zeros(estimator_kernel.ESTIMATOR_STATE_SIZE), False)
     else:
-        estimator = position_kernel.pack_estimator(run.stages.estimator) + (True,)
+        estimator = estimator_kernel.pack_estimator(run.stages.estimator) + (True,)
     return plant, events, attitude, position, estimator
 
 
@@ -170,6 +177,18 @@ def _stack(packs) -> list:
     arrays += [np.stack([e[0] for e in estimators]), np.stack([e[1] for e in estimators]),
                np.array([e[2] for e in estimators])]
     return arrays
+
+
+@numba.njit(cache=True)
+def _decoded_attitude_setpoint(roll_rad, pitch_rad, yaw_rad):
+    """``engine.decoded_attitude_setpoint``: the attitude node's decoding of the setpoint, rad.
+
+    Euler -> quaternion -> unit quaternion -> Euler; the unit-norm check
+    cannot fail for a quaternion built from finite angles.
+    """
+    x, y, z, w = euler_to_quaternion(roll_rad, pitch_rad, yaw_rad)
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    return quaternion_to_euler(x / norm, y / norm, z / norm, w / norm)
 
 
 @numba.njit(cache=True)
@@ -225,7 +244,7 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
                         reference, d_hat)
                 break
             if has_estimator[i] and tick % estimator_every == 0:
-                mass_estimate = position_kernel.estimator_step(
+                mass_estimate = estimator_kernel.estimator_step(
                     ep, est, stamp_ns, odom, has_terms, terms_stamp, z8, bracket)
                 has_mass = True
                 attitude_kernel.set_hover_thrust(ap, ast, mass_estimate * gravity_m_s2)
@@ -233,9 +252,9 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
                 position_kernel.position_step(qp, qs, qn, qv, qt, stamp_ns, odom, has_mass,
                                               mass_estimate, out)
                 has_sp, sp_stamp = True, stamp_ns
-                sp_roll = out[position_kernel.O_ROLL]
-                sp_pitch = out[position_kernel.O_PITCH]
-                sp_yaw = out[position_kernel.O_YAW]
+                sp_roll, sp_pitch, sp_yaw = _decoded_attitude_setpoint(
+                    out[position_kernel.O_ROLL], out[position_kernel.O_PITCH],
+                    out[position_kernel.O_YAW])
                 thrust_sp = out[position_kernel.O_THRUST]
                 if out[position_kernel.O_HAS_TERMS] != 0.0:
                     has_terms, terms_stamp = True, stamp_ns
@@ -248,7 +267,7 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
                                           sp_pitch, sp_yaw, has_sp, sp_stamp, thrust_sp,
                                           wrench)
             if has_estimator[i]:
-                position_kernel.estimator_add_wrench(ep, est, stamp_ns, wrench[0], odom)
+                estimator_kernel.estimator_add_wrench(ep, est, stamp_ns, wrench[0], odom)
             if record:
                 _record(rows[i, tick], pp, ps, pi, mass_estimate, wrench, reference, d_hat)
             plant_kernel.end_tick(pp, ps, pi, wrench[0], wrench[1], wrench[2], wrench[3])

@@ -33,9 +33,9 @@ import math
 import numpy as np
 from numba import njit
 
+from quad_common.kernel_math import rotate_world_to_body
 from quad_common.rotations import unit_quaternion
 
-from quad_sim.batch.rotations import rotation_matrix
 from quad_sim.payload import DROP_TOLERANCE_KG, FlowProfile, FlowProfileError
 from quad_sim.simulator import DisturbanceForce, PayloadDrop, PayloadFlow
 
@@ -403,12 +403,8 @@ def odometry(state, out13):
     out13[4] = y / norm
     out13[5] = z / norm
     out13[6] = w / norm
-    # rotate_world_to_body: R^T v.
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_matrix(x, y, z, w)
-    vx, vy, vz = state[3], state[4], state[5]
-    out13[7] = r00 * vx + r10 * vy + r20 * vz
-    out13[8] = r01 * vx + r11 * vy + r21 * vz
-    out13[9] = r02 * vx + r12 * vy + r22 * vz
+    out13[7], out13[8], out13[9] = rotate_world_to_body(x, y, z, w, state[3], state[4],
+                                                        state[5])
     out13[10] = state[10]
     out13[11] = state[11]
     out13[12] = state[12]

@@ -76,14 +76,14 @@ import numpy as np
 from numba import types
 from numba.extending import intrinsic
 
+from quad_common.kernel_math import quaternion_to_euler
+
 from fo_attitude_controller.cascade import (AxisLoop, CascadeAttitudeController,
                                             NonFiniteInputError)
 from fo_attitude_controller.fractional import (BackwardDifference, BackwardEulerIntegrator,
                                                ChainOperator, GrunwaldLetnikovOperator,
                                                Identity, OustaloupOperator)
 from fo_attitude_controller.stage import AttitudeStage
-
-from quad_sim.batch.rotations import quaternion_to_euler
 
 # -- parameter row ----------------------------------------------------------------
 P_TIMEOUT_NS = 0
