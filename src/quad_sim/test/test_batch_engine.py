@@ -60,6 +60,10 @@ def test_whole_scenario_equals_the_offline_engine(vehicle, scenario_name, contro
                            vehicle=vehicle).run()
     np.testing.assert_array_equal(flown.time_s, reference.time_s)
     assert_same_flight(flown.rows[0], reference)
+    as_offline = flown.trajectory(0)
+    for name in reference.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(as_offline, name), getattr(reference, name),
+                                      err_msg=name)
 
 
 def test_a_mixed_batch_flies_each_vehicle_as_alone(vehicle):

@@ -23,9 +23,8 @@ flights, not a second model.
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
-
 import math
+from typing import NamedTuple, Sequence
 
 import numba
 import numpy as np
@@ -33,10 +32,11 @@ import numpy as np
 from fo_attitude_controller import kernel as attitude_kernel
 from ib_position_controller import kernel as position_kernel
 from mass_estimator import kernel as estimator_kernel
+from quad_common import rotations
 from quad_common.kernel_math import euler_to_quaternion, quaternion_to_euler
 
 from quad_sim.batch import plant_kernel
-from quad_sim.engine import OfflineRun
+from quad_sim.engine import OfflineRun, Trajectory
 
 #: Columns of a recorded row (:attr:`BatchTrajectory.rows`).
 ROW_POSITION = slice(0, 3)
@@ -78,6 +78,30 @@ class BatchTrajectory(NamedTuple):
     def reference_m(self) -> np.ndarray:
         """(N, T, 3) m, world: the newest position reference."""
         return self.rows[:, :, ROW_REFERENCE]
+
+    @property
+    def mass_kg(self) -> np.ndarray:
+        """(N, T) kg: the true mass."""
+        return self.rows[:, :, ROW_MASS]
+
+    @property
+    def mass_estimate_kg(self) -> np.ndarray:
+        """(N, T) kg: the newest m-hat (NaN before the first, and for ``pid``)."""
+        return self.rows[:, :, ROW_MASS_ESTIMATE]
+
+    def trajectory(self, i: int) -> Trajectory:
+        """Vehicle ``i``'s rows as the :class:`~quad_sim.engine.Trajectory` OfflineRun returns.
+
+        The same arrays, value for value, so everything that takes an
+        offline trajectory (metrics, figures) takes this one.
+        """
+        rows = self.rows[i]
+        quaternion = rows[:, ROW_QUATERNION]
+        euler = np.array([rotations.quaternion_to_euler(*q) for q in quaternion.tolist()])
+        return Trajectory(self.time_s, rows[:, ROW_POSITION], rows[:, ROW_VELOCITY], quaternion,
+                          euler.reshape(-1, 3), rows[:, ROW_BODY_RATES], rows[:, ROW_MASS],
+                          rows[:, ROW_MASS_ESTIMATE], rows[:, ROW_WRENCH],
+                          rows[:, ROW_REFERENCE], rows[:, ROW_DISTURBANCE_ESTIMATE])
 
 
 class BatchRun:
