@@ -4,7 +4,8 @@ Every recorded value of :class:`quad_sim.batch.engine.BatchRun` must equal
 (``==``, NaN where the reference has NaN) the row :class:`OfflineRun.run`
 records for the same scenario: whole paper scenarios with drops, a flow,
 disturbance forces and trajectories, both controller sets and both mass
-estimators, one vehicle at a time and mixed in one batch.
+estimators, ideal motors and rotor lag, one vehicle at a time and mixed in one
+batch.
 """
 
 from dataclasses import replace
@@ -66,6 +67,17 @@ def test_whole_scenario_equals_the_offline_engine(vehicle, scenario_name, contro
                                       err_msg=name)
 
 
+@pytest.mark.parametrize('scenario_name, tau_s', [
+    ('constant_mass', 0.02),                  # take-off with lagged rotors
+    ('airdrop', 0.05),
+])
+def test_lagged_rotors_fly_the_offline_engine_s_flight(vehicle, scenario_name, tau_s):
+    lagged = replace(vehicle, motor_time_constant_s=tau_s).validate()
+    scenario = load_scenario(scenario_name, lagged)
+    flown = BatchRun([OfflineRun(scenario, 'fo_ib', vehicle=lagged)]).run()
+    assert_same_flight(flown.rows[0], OfflineRun(scenario, 'fo_ib', vehicle=lagged).run())
+
+
 def test_a_mixed_batch_flies_each_vehicle_as_alone(vehicle):
     """Different scenarios, sets, gains, fractional methods and sizes in one batch."""
     duration_s = 14.0
@@ -114,6 +126,3 @@ def test_what_the_batch_cannot_fly_is_refused_by_name(vehicle):
     with pytest.raises(ValueError, match='same schedule and duration'):
         BatchRun([OfflineRun(scenario, 'fo_ib', duration_s=2.0, vehicle=vehicle),
                   OfflineRun(scenario, 'fo_ib', duration_s=3.0, vehicle=vehicle)])
-    lagged = replace(vehicle, motor_time_constant_s=0.02)
-    with pytest.raises(NotImplementedError, match='motor_time_constant_s'):
-        BatchRun([OfflineRun(scenario, 'fo_ib', duration_s=2.0, vehicle=lagged)])

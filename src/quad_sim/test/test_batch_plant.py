@@ -4,7 +4,8 @@ Each test steps a real :class:`~quad_sim.simulator.SimulatorCore` (inside an
 :class:`~quad_sim.engine.OfflineRun` or driven directly) and the kernel of
 :mod:`quad_sim.batch.plant_kernel` packed from it side by side, with the
 wrench the Python loop passes to ``core.end_tick``, and compares the
-odometry, the 17-value state, the true mass and the refused events.
+odometry, the 17-value state, the held command, the true mass and the refused
+events, with ideal motors and with rotor lag.
 """
 
 import math
@@ -30,6 +31,15 @@ def vehicle():
 @pytest.fixture(scope='module')
 def schedule():
     return load_schedule()
+
+
+#: Motor time constants flown: ideal motors and two rotor lags, s.
+MOTOR_TIME_CONSTANTS_S = (0.0, 0.02, 0.05)
+
+
+def with_motors(vehicle, tau_s):
+    """The vehicle with first-order rotor lag tau_s s (0: ideal motors)."""
+    return replace(vehicle, motor_time_constant_s=tau_s).validate()
 
 
 class Twin:
@@ -68,6 +78,8 @@ class Twin:
         plant = self.core.plant
         tick = self.core.tick
         assert tuple(self.state[pk.PLANT_STATE]) == plant.state_values, f'tick {tick}'
+        assert tuple(self.state[pk.S_COMMAND:pk.S_COMMAND + 4]) == \
+            tuple(plant.rotor_speed_command_rad_s), f'tick {tick}'
         assert pk.true_mass(self.params, self.state, self.istate) == plant.mass_kg, \
             f'tick {tick}'
         assert bool(self.istate[pk.I_ON_GROUND]) == plant.on_ground, f'tick {tick}'
@@ -107,7 +119,9 @@ def compressed(scenario, start_s, factor):
     return shifted, last
 
 
-def test_constant_mass_takes_off_like_the_engine(vehicle):
+@pytest.mark.parametrize('tau_s', MOTOR_TIME_CONSTANTS_S)
+def test_constant_mass_takes_off_like_the_engine(vehicle, tau_s):
+    vehicle = with_motors(vehicle, tau_s)
     run = OfflineRun(load_scenario('constant_mass', vehicle), 'fo_ib', duration_s=3.0,
                      vehicle=vehicle)
     assert run.core.plant.on_ground
@@ -116,7 +130,9 @@ def test_constant_mass_takes_off_like_the_engine(vehicle):
     assert not run.core.plant.on_ground and run.core.plant.state_values[2] > 0.3
 
 
-def test_airdrops_like_the_engine(vehicle):
+@pytest.mark.parametrize('tau_s', MOTOR_TIME_CONSTANTS_S)
+def test_airdrops_like_the_engine(vehicle, tau_s):
+    vehicle = with_motors(vehicle, tau_s)
     scenario, last_s = compressed(load_scenario('airdrop', vehicle), 1.5, 0.05)
     run = OfflineRun(scenario, 'fo_ib', duration_s=last_s + 0.5, vehicle=vehicle)
     twin = fly_offline(run)
@@ -134,7 +150,9 @@ def test_spraying_like_the_engine(vehicle):
     assert run.core.plant.payload_kg < 1e-6
 
 
-def test_disturbance_forces_like_the_engine(vehicle):
+@pytest.mark.parametrize('tau_s', MOTOR_TIME_CONSTANTS_S)
+def test_disturbance_forces_like_the_engine(vehicle, tau_s):
+    vehicle = with_motors(vehicle, tau_s)
     scenario, last_s = compressed(load_scenario('disturbance', vehicle), 1.0, 0.1)
     run = OfflineRun(scenario, 'fo_ib', duration_s=last_s + 0.5, vehicle=vehicle)
     twin = fly_offline(run)
@@ -152,9 +170,12 @@ def hover_thrust(core):
     return core.plant.mass_kg * core.vehicle.gravity_m_s2
 
 
-def test_touch_down_rest_and_lift_off_again(vehicle, schedule):
+@pytest.mark.parametrize('tau_s', MOTOR_TIME_CONSTANTS_S)
+def test_touch_down_rest_and_lift_off_again(vehicle, schedule, tau_s):
     # Airborne at 0.3 m, tilted and yawing under a torque, then no thrust: it falls,
-    # touches down inside a substep, rests level with its yaw, lifts off again.
+    # touches down inside a substep, rests level with its yaw (lagged rotors still
+    # slowing down, then spinning up), lifts off again.
+    vehicle = with_motors(vehicle, tau_s)
     core = SimulatorCore(vehicle, schedule, initial_position_m=(0.5, -0.2, 0.3))
     twin = Twin(core)
     weight = hover_thrust(core)
@@ -204,12 +225,6 @@ def test_refused_events_leave_the_plant_as_python_does(vehicle, schedule):
     assert core.plant.payload_kg == 0.0
 
 
-def test_rotor_lag_is_not_supported(vehicle, schedule):
-    lagged = replace(vehicle, motor_time_constant_s=0.04).validate()
-    with pytest.raises(NotImplementedError, match='motor_time_constant_s'):
-        pk.pack_plant(SimulatorCore(lagged, schedule))
-
-
 @njit
 def _ticks(params, state, istate, ev_stamp, ev_kind, ev_values, out13, u1, tick_ns, n):
     for k in range(n):
@@ -218,13 +233,17 @@ def _ticks(params, state, istate, ev_stamp, ev_kind, ev_values, out13, u1, tick_
         pk.end_tick(params, state, istate, u1, 0.0, 0.0, 0.0)
 
 
-def test_microbenchmark(vehicle, schedule):
-    """Prints µs per vehicle-tick (begin_tick + odometry + end_tick); not asserted."""
+@pytest.mark.parametrize('tau_s', [0.0, 0.02])
+def test_microbenchmark(vehicle, schedule, tau_s):
+    """Prints µs per vehicle-tick (begin_tick + odometry + end_tick), hovering; not asserted."""
+    vehicle = with_motors(vehicle, tau_s)
     core = SimulatorCore(vehicle, schedule, initial_position_m=(0.0, 0.0, 1.0))
     params, state, istate = pk.pack_plant(core)
     events = pk.pack_events(core)
     out13 = np.zeros(13)
     u1, tick_ns = hover_thrust(core), schedule.tick_time_ns(1)
+    # Lagged rotors start at the hover speed, or they sink it to the ground.
+    state[pk.ROTOR_SPEEDS] = math.sqrt(u1 / (4 * vehicle.thrust_coeff_n_s2))
     start = time.perf_counter()
     _ticks(params, state, istate, *events, out13, u1, tick_ns, 1)
     compile_s = time.perf_counter() - start
@@ -239,6 +258,8 @@ def test_microbenchmark(vehicle, schedule):
         pk.odometry(state, out13)
         pk.end_tick(params, state, istate, u1, 0.0, 0.0, 0.0)
     python_us = (time.perf_counter() - start) / n * 1e6
-    print(f'\nplant_kernel: {compiled_us:.3f} us per vehicle-tick in a compiled loop, '
+    assert istate[pk.I_ON_GROUND] == 0          # it timed flight, not rest
+    print(f'\nplant_kernel, tau {tau_s} s: {compiled_us:.3f} us per vehicle-tick in a compiled '
+          f'loop, '
           f'{python_us:.2f} us called from Python ({schedule.physics_substeps} substeps; '
           f'first call of this loop, kernels cached: {compile_s:.2f} s)')

@@ -7,7 +7,8 @@ engine's objects, tick for tick and float for float, and lives beside it
 (DESIGN.md section 1: the controller math stays in its package):
 
 * :mod:`.plant_kernel`: :class:`quad_sim.simulator.SimulatorCore` (its
-  :class:`~quad_sim.plant.Plant`, event queue and mixer; ideal motors);
+  :class:`~quad_sim.plant.Plant`, event queue and mixer; ideal motors or
+  first-order rotor lag);
 * :mod:`fo_attitude_controller.kernel`:
   :class:`~fo_attitude_controller.stage.AttitudeStage`;
 * :mod:`ib_position_controller.kernel`:

@@ -1,4 +1,4 @@
-"""Compiled :class:`quad_sim.simulator.SimulatorCore` with ideal motors (float for float).
+"""Compiled :class:`quad_sim.simulator.SimulatorCore` (float for float).
 
 One vehicle's plant is three arrays made by :func:`pack_plant` and its
 queued events three more made by :func:`pack_events`. Per tick the engine
@@ -11,13 +11,19 @@ calls, like :meth:`quad_sim.engine.OfflineRun.run` does on the core:
 3. :func:`end_tick`: hold the wrench command (mixer clip) and integrate
    ``physics_substeps`` RK4 substeps with variable mass and ground contact.
 
+Ideal motors (``motor_time_constant_s == 0``): the rotor speeds are the
+held command. First-order rotor lag: the rotor speeds are states chasing
+the command, held apart in ``state[S_COMMAND]``; they evolve in flight
+and while resting on the ground. ``params[P_LAGGED]`` chooses per vehicle;
+the two models are compiled apart, so the ideal path runs no lag code.
+
 The trajectory rows read the plant's 17 values as ``state[PLANT_STATE]``
 (or its POSITION, VELOCITY, ... slices) and the true mass with
 :func:`true_mass`.
 
 Every step function repeats the Python code's float operations in its order
-(:mod:`quad_sim.dynamics` ``step_ideal_motors``, :mod:`quad_sim.plant`,
-:mod:`quad_sim.payload`, :mod:`quad_sim.mixer`,
+(:mod:`quad_sim.dynamics` ``step_ideal_motors`` and ``step``,
+:mod:`quad_sim.plant`, :mod:`quad_sim.payload`, :mod:`quad_sim.mixer`,
 :mod:`quad_common.rotations`), so the results are equal, not close.
 
 Not mirrored, because nothing downstream of the offline engine reads them:
@@ -31,7 +37,8 @@ import inspect
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from quad_common.kernel_math import rotate_world_to_body
 from quad_common.rotations import unit_quaternion
@@ -62,12 +69,15 @@ P_KDY = 18
 P_KDZ = 19
 P_G = 20                 # gravity, m/s^2 (also the lift-off test's)
 P_AIRFRAME_KG = 21       # mass with no payload, kg
-PARAMS_SIZE = 22
+P_LAGGED = 22            # 1.0: first-order rotor lag, 0.0: ideal motors
+P_INV_TAU = 23           # 1 / motor time constant, 1/s (0.0 for ideal motors)
+PARAMS_SIZE = 24
 
 # -- state: float64, the plant's 17 values then its held inputs and payload --
 #: The plant's (17,) state, layout of :mod:`quad_sim.dynamics`: position (3) m
 #: and velocity (3) m/s in world, quaternion xyzw (4), body rates (3) rad/s,
-#: rotor speeds (4) rad/s (the held command: ideal motors).
+#: rotor speeds (4) rad/s (equal to the held command with ideal motors,
+#: lagging behind it with ``motor_time_constant_s > 0``).
 PLANT_STATE = slice(0, 17)
 POSITION = slice(0, 3)
 VELOCITY = slice(3, 6)
@@ -78,7 +88,8 @@ S_FORCE = 17             # disturbance force (3), world, N
 S_REF_PAYLOAD = 20       # payload at the last payload event, kg
 S_REF_CUM = 21           # the flow's cumulative release at that event, kg
 S_FLOW_START = 22        # active flow profile's start time, s
-S_FLOW = 23              # active profile, capacity C points: times from start (C) s,
+S_COMMAND = 23           # held rotor speed command (4), rad/s (Plant.rotor_speed_command_rad_s)
+S_FLOW = 27              # active profile, capacity C points: times from start (C) s,
 #                          rates (C) kg/s, slopes (C) kg/s^2, cumulative release (C) kg
 STATE_FIXED_SIZE = S_FLOW
 # No payload clock: PayloadModel's is advanced to steps * dt, the plant's (I_STEPS).
@@ -140,7 +151,7 @@ def pack_plant(core, flow_points=None):
     Parameters
     ----------
     core : SimulatorCore
-        Ideal motors only (``motor_time_constant_s == 0``).
+        Ideal motors (``motor_time_constant_s == 0``) or first-order rotor lag.
     flow_points : int or None
         Capacity for a flow profile's points (one size for a batch); default:
         the most points among the core's active and queued flows.
@@ -152,11 +163,7 @@ def pack_plant(core, flow_points=None):
     istate : (ISTATE_SIZE,) int64
         Layouts: the ``P_*``, ``S_*`` / slices and ``I_*`` constants.
     """
-    vehicle, plant = core.vehicle, core.plant
-    if vehicle.motor_time_constant_s != 0:
-        raise NotImplementedError(
-            f'plant_kernel: rotor lag (motor_time_constant_s = '
-            f'{vehicle.motor_time_constant_s!r} s) is not supported; ideal motors only')
+    plant = core.plant
     capacity = _flow_points_needed(core) if flow_points is None else int(flow_points)
     mixer, dyn, payload = plant.mixer, plant._params, plant._payload
     ix, iy, iz = dyn.inertia_kg_m2
@@ -177,12 +184,15 @@ def pack_plant(core, flow_points=None):
     params[P_KDX], params[P_KDY], params[P_KDZ] = kdx, kdy, kdz
     params[P_G] = dyn.gravity_m_s2
     params[P_AIRFRAME_KG] = payload.airframe_mass_kg
+    # Plant's 1 / tau, the one dynamics._build_scalar_model computes too.
+    params[P_LAGGED], params[P_INV_TAU] = float(plant._lagged), plant._inv_tau
 
     state = np.zeros(STATE_FIXED_SIZE + 4 * capacity)
     state[PLANT_STATE] = plant.state_values
     state[S_FORCE:S_FORCE + 3] = plant.disturbance_force_n
     state[S_REF_PAYLOAD] = payload._ref_payload_kg
     state[S_REF_CUM] = payload._ref_cum_kg
+    state[S_COMMAND:S_COMMAND + 4] = plant.rotor_speed_command_rad_s
     istate = np.zeros(ISTATE_SIZE, dtype=np.int64)
     istate[I_STEPS] = plant.step_count
     istate[I_ON_GROUND] = plant.on_ground
@@ -411,8 +421,20 @@ def odometry(state, out13):
 
 
 # ----------------------------------------------------------------------------
-# Dynamics (dynamics._build_scalar_model: rigid_body_rates, step_ideal_motors)
+# Dynamics (dynamics._build_scalar_model: rigid_body_rates, step_ideal_motors, step)
 # ----------------------------------------------------------------------------
+
+@njit(cache=True)
+def _rotor_wrench(params, w1, w2, w3, w4):
+    """Eq. (9) and (8) of rotor speeds w1..w4 rad/s: U1 N, U2..U4 N m and the
+    gyroscopic sum -w1 + w2 - w3 + w4 rad/s."""
+    s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+    return (params[P_B] * (s1 + s2 + s3 + s4),
+            params[P_LB] * (s4 - s2),
+            params[P_LB] * (s3 - s1),
+            params[P_D] * (-s1 + s2 - s3 + s4),
+            -w1 + w2 - w3 + w4)
+
 
 @njit(cache=True)
 def _rigid_body_rates(params, vx, vy, vz, qx, qy, qz, qw, p, q, r, inv_m,
@@ -435,18 +457,15 @@ def _rigid_body_rates(params, vx, vy, vz, qx, qy, qz, qw, p, q, r, inv_m,
 
 
 @njit(cache=True)
-def _rk4_step(params, state, m0, m_half, m1, dt_s):
-    """One RK4 step of length dt_s from the state row: the new first 13 values.
+def _rk4_ideal_motors(params, state, m0, m_half, m1, dt_s):
+    """step_ideal_motors: one RK4 step of length dt_s from the state row, the new
+    first 13 values.
 
-    The rotor speeds (the held command) do not change with ideal motors.
+    The rotor speeds (the held command) do not change, so their terms are
+    computed once for the four stages.
     """
     c1, c2, c3, c4 = state[13], state[14], state[15], state[16]
-    s1, s2, s3, s4 = c1 * c1, c2 * c2, c3 * c3, c4 * c4
-    u1 = params[P_B] * (s1 + s2 + s3 + s4)
-    u2 = params[P_LB] * (s4 - s2)
-    u3 = params[P_LB] * (s3 - s1)
-    u4 = params[P_D] * (-s1 + s2 - s3 + s4)
-    w_sum = -c1 + c2 - c3 + c4
+    u1, u2, u3, u4, w_sum = _rotor_wrench(params, c1, c2, c3, c4)
     fx, fy, fz = state[S_FORCE], state[S_FORCE + 1], state[S_FORCE + 2]
     px, py, pz, vx, vy, vz = state[0], state[1], state[2], state[3], state[4], state[5]
     qx, qy, qz, qw = state[6], state[7], state[8], state[9]
@@ -487,25 +506,118 @@ def _rk4_step(params, state, m0, m_half, m1, dt_s):
             r + h6 * (g1r + 2.0 * (g2r + g3r) + g4r))
 
 
+@njit(cache=True)
+def _lagged_rates(params, vx, vy, vz, qx, qy, qz, qw, p, q, r, w1, w2, w3, w4, inv_m,
+                  c1, c2, c3, c4, fx, fy, fz):
+    """derivative_at with rotor lag: the derivatives of velocity (3), quaternion (4),
+    body rates (3) and rotor speeds (4) at one RK4 stage, commands c1..c4 rad/s."""
+    u1, u2, u3, u4, w_sum = _rotor_wrench(params, w1, w2, w3, w4)
+    ax, ay, az, ex, ey, ez, ew, gp, gq, gr = _rigid_body_rates(
+        params, vx, vy, vz, qx, qy, qz, qw, p, q, r, inv_m, u1, u2, u3, u4, w_sum, fx, fy, fz)
+    inv_tau = params[P_INV_TAU]
+    return (ax, ay, az, ex, ey, ez, ew, gp, gq, gr,
+            (c1 - w1) * inv_tau, (c2 - w2) * inv_tau, (c3 - w3) * inv_tau,
+            (c4 - w4) * inv_tau)
+
+
+@njit(cache=True)
+def _rk4_lagged_motors(params, state, command, m0, m_half, m1, dt_s):
+    """step with rotor lag: one RK4 step of length dt_s from the state row, the new
+    17 values.
+
+    The rotor speeds are states chasing the held command (4 rad/s), so each
+    stage has its own rotor terms. o<stage><rotor> is a rotor's acceleration.
+    """
+    c1, c2, c3, c4 = command
+    fx, fy, fz = state[S_FORCE], state[S_FORCE + 1], state[S_FORCE + 2]
+    px, py, pz, vx, vy, vz = state[0], state[1], state[2], state[3], state[4], state[5]
+    qx, qy, qz, qw = state[6], state[7], state[8], state[9]
+    p, q, r = state[10], state[11], state[12]
+    w1, w2, w3, w4 = state[13], state[14], state[15], state[16]
+    h2 = 0.5 * dt_s
+    a1x, a1y, a1z, e1x, e1y, e1z, e1w, g1p, g1q, g1r, o11, o12, o13, o14 = _lagged_rates(
+        params, vx, vy, vz, qx, qy, qz, qw, p, q, r, w1, w2, w3, w4, 1.0 / m0,
+        c1, c2, c3, c4, fx, fy, fz)
+    inv_m = 1.0 / m_half
+    v2x, v2y, v2z = vx + h2 * a1x, vy + h2 * a1y, vz + h2 * a1z
+    a2x, a2y, a2z, e2x, e2y, e2z, e2w, g2p, g2q, g2r, o21, o22, o23, o24 = _lagged_rates(
+        params, v2x, v2y, v2z, qx + h2 * e1x, qy + h2 * e1y, qz + h2 * e1z, qw + h2 * e1w,
+        p + h2 * g1p, q + h2 * g1q, r + h2 * g1r,
+        w1 + h2 * o11, w2 + h2 * o12, w3 + h2 * o13, w4 + h2 * o14, inv_m,
+        c1, c2, c3, c4, fx, fy, fz)
+    v3x, v3y, v3z = vx + h2 * a2x, vy + h2 * a2y, vz + h2 * a2z
+    a3x, a3y, a3z, e3x, e3y, e3z, e3w, g3p, g3q, g3r, o31, o32, o33, o34 = _lagged_rates(
+        params, v3x, v3y, v3z, qx + h2 * e2x, qy + h2 * e2y, qz + h2 * e2z, qw + h2 * e2w,
+        p + h2 * g2p, q + h2 * g2q, r + h2 * g2r,
+        w1 + h2 * o21, w2 + h2 * o22, w3 + h2 * o23, w4 + h2 * o24, inv_m,
+        c1, c2, c3, c4, fx, fy, fz)
+    v4x, v4y, v4z = vx + dt_s * a3x, vy + dt_s * a3y, vz + dt_s * a3z
+    a4x, a4y, a4z, e4x, e4y, e4z, e4w, g4p, g4q, g4r, o41, o42, o43, o44 = _lagged_rates(
+        params, v4x, v4y, v4z, qx + dt_s * e3x, qy + dt_s * e3y, qz + dt_s * e3z,
+        qw + dt_s * e3w, p + dt_s * g3p, q + dt_s * g3q, r + dt_s * g3r,
+        w1 + dt_s * o31, w2 + dt_s * o32, w3 + dt_s * o33, w4 + dt_s * o34, 1.0 / m1,
+        c1, c2, c3, c4, fx, fy, fz)
+    h6 = dt_s / 6.0
+    nqx = qx + h6 * (e1x + 2.0 * (e2x + e3x) + e4x)
+    nqy = qy + h6 * (e1y + 2.0 * (e2y + e3y) + e4y)
+    nqz = qz + h6 * (e1z + 2.0 * (e2z + e3z) + e4z)
+    nqw = qw + h6 * (e1w + 2.0 * (e2w + e3w) + e4w)
+    n = 1.0 / math.sqrt(nqx * nqx + nqy * nqy + nqz * nqz + nqw * nqw)
+    return (px + h6 * (vx + 2.0 * (v2x + v3x) + v4x),
+            py + h6 * (vy + 2.0 * (v2y + v3y) + v4y),
+            pz + h6 * (vz + 2.0 * (v2z + v3z) + v4z),
+            vx + h6 * (a1x + 2.0 * (a2x + a3x) + a4x),
+            vy + h6 * (a1y + 2.0 * (a2y + a3y) + a4y),
+            vz + h6 * (a1z + 2.0 * (a2z + a3z) + a4z),
+            nqx * n, nqy * n, nqz * n, nqw * n,
+            p + h6 * (g1p + 2.0 * (g2p + g3p) + g4p),
+            q + h6 * (g1q + 2.0 * (g2q + g3q) + g4q),
+            r + h6 * (g1r + 2.0 * (g2r + g3r) + g4r),
+            w1 + h6 * (o11 + 2.0 * (o21 + o31) + o41),
+            w2 + h6 * (o12 + 2.0 * (o22 + o32) + o42),
+            w3 + h6 * (o13 + 2.0 * (o23 + o33) + o43),
+            w4 + h6 * (o14 + 2.0 * (o24 + o34) + o44))
+
+
+def _rk4_step(params, state, command, m0, m_half, m1, dt_s):
+    """ScalarModel.step of the plant's motors: the new first 13 values with ideal
+    motors (command None), all 17 with rotor lag (command: the held 4 rad/s)."""
+    raise NotImplementedError('compiled code only (the overload below)')
+
+
+@overload(_rk4_step, inline='always')
+def _rk4_step_of(params, state, command, m0, m_half, m1, dt_s):
+    # Chosen by the command's type when compiling, so the ideal path carries no
+    # lag code and no branch (the helpers below are compiled once per model).
+    if isinstance(command, types.NoneType):
+        return (lambda params, state, command, m0, m_half, m1, dt_s:
+                _rk4_ideal_motors(params, state, m0, m_half, m1, dt_s))
+    return (lambda params, state, command, m0, m_half, m1, dt_s:
+            _rk4_lagged_motors(params, state, command, m0, m_half, m1, dt_s))
+
+
 # ----------------------------------------------------------------------------
 # Plant integration (Plant._substep and its helpers)
 # ----------------------------------------------------------------------------
+# ``command`` is None with ideal motors (the rotor speeds are the command) and
+# the held rotor speed command (4 rad/s) with rotor lag.
 
 @njit(cache=True)
-def _flight_step(params, state, istate, t_s, dt_s):
+def _flight_step(params, state, istate, command, t_s, dt_s):
     """Plant._flight_step: the mass at the step's start, middle and end (one value
     without a flow)."""
     if istate[I_FLOW_POINTS] == 0:
         m0 = _mass_at(params, state, istate, t_s)
-        return _rk4_step(params, state, m0, m0, m0, dt_s)
-    return _rk4_step(params, state, _mass_at(params, state, istate, t_s),
+        return _rk4_step(params, state, command, m0, m0, m0, dt_s)
+    return _rk4_step(params, state, command, _mass_at(params, state, istate, t_s),
                      _mass_at(params, state, istate, t_s + 0.5 * dt_s),
                      _mass_at(params, state, istate, t_s + dt_s), dt_s)
 
 
 @njit(cache=True)
 def _lift_off_holds(params, state, mass_kg):
-    """Plant._lift_off_holds: R33 U1 + F_ext,z > m g (strictly)."""
+    """Plant._lift_off_holds: R33 U1 + F_ext,z > m g (strictly), U1 of the rotor
+    speeds (the command with ideal motors)."""
     w1, w2, w3, w4 = state[13], state[14], state[15], state[16]
     thrust = params[P_B] * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)
     r33 = 1.0 - 2.0 * (state[6] * state[6] + state[7] * state[7])
@@ -513,7 +625,21 @@ def _lift_off_holds(params, state, mass_kg):
 
 
 @njit(cache=True)
-def _locate_touchdown(params, state, istate, t_s, dt_s, z_end, x_end):
+def _rest(params, state, command, dt_s):
+    """Plant._rest: resting for dt_s s, only lagged rotor speeds evolve (RK4's
+    polynomial of the linear lag, so the same floats as in flight)."""
+    if command is None:
+        return
+    z = dt_s * params[P_INV_TAU]
+    # math.pow is CPython's z ** 3 (libm pow); numba's integer power multiplies
+    # and rounds differently.
+    gain = 1.0 - z + z * z / 2.0 - math.pow(z, 3.0) / 6.0 + math.pow(z, 4.0) / 24.0
+    for i in range(4):
+        state[13 + i] = command[i] + (state[13 + i] - command[i]) * gain
+
+
+@njit(cache=True)
+def _locate_touchdown(params, state, istate, command, t_s, dt_s, z_end, x_end):
     """Plant._locate_touchdown: step length in (0, dt_s] where z crosses 0, and the
     state there (Illinois search on the step length)."""
     a, fa = 0.0, state[2]
@@ -524,7 +650,7 @@ def _locate_touchdown(params, state, istate, t_s, dt_s, z_end, x_end):
         c = (a * fb - b * fa) / (fb - fa)
         if not (a < c and c < b):
             c = 0.5 * (a + b)
-        xc = _flight_step(params, state, istate, t_s, c)
+        xc = _flight_step(params, state, istate, command, t_s, c)
         fc = xc[2]
         best_c, best_x = c, xc
         if fc == 0.0 or (b - a) <= 1e-13 * dt_s or abs(fc) < 1e-14:
@@ -543,12 +669,11 @@ def _locate_touchdown(params, state, istate, t_s, dt_s, z_end, x_end):
 
 
 @njit(cache=True)
-def _touch_down(state, istate, xc):
-    """Plant._touch_down: sticky inelastic contact at xc, level on the gear, yaw kept."""
-    qx, qy, qz, qw = xc[6], xc[7], xc[8], xc[9]
+def _touch_down(state, istate):
+    """Plant._touch_down of the state row: sticky inelastic contact, level on the
+    gear, yaw kept."""
+    qx, qy, qz, qw = state[6], state[7], state[8], state[9]
     yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-    state[0] = xc[0]
-    state[1] = xc[1]
     for i in range(2, 13):
         state[i] = 0.0
     state[8] = math.sin(0.5 * yaw)
@@ -557,7 +682,7 @@ def _touch_down(state, istate, xc):
 
 
 @njit(cache=True)
-def _substep(params, state, istate):
+def _substep(params, state, istate, command):
     """Plant._substep: rest, fly, touch down, lift off within one physics substep."""
     dt = params[P_DT]
     t = istate[I_STEPS] * dt
@@ -569,24 +694,26 @@ def _substep(params, state, istate):
             if _lift_off_holds(params, state, _mass_at(params, state, istate, t)):
                 istate[I_ON_GROUND] = 0
             else:
-                return          # resting: with ideal motors nothing evolves
-        xn = _flight_step(params, state, istate, t, remaining)
+                _rest(params, state, command, remaining)
+                return
+        xn = _flight_step(params, state, istate, command, t, remaining)
         if xn[2] >= 0.0:
-            for i in range(13):
+            for i in range(len(xn)):
                 state[i] = xn[i]
             return
         if state[2] <= 0.0:
-            tau = 0.0
-            xc = (state[0], state[1], state[2], state[3], state[4], state[5], state[6],
-                  state[7], state[8], state[9], state[10], state[11], state[12])
+            tau = 0.0               # touches down where it is
         else:
-            tau, xc = _locate_touchdown(params, state, istate, t, remaining, xn[2], xn)
-        _touch_down(state, istate, xc)
+            tau, xc = _locate_touchdown(params, state, istate, command, t, remaining, xn[2],
+                                        xn)
+            for i in range(len(xc)):
+                state[i] = xc[i]
+        _touch_down(state, istate)
         t = t + tau
         remaining = t_end - t
         if remaining <= 0.0:
             return
-    # The rest of the substep is spent resting: nothing evolves with ideal motors.
+    _rest(params, state, command, remaining)
 
 
 @njit(cache=True)
@@ -594,7 +721,8 @@ def end_tick(params, state, istate, u1, u2, u3, u4):
     """Hold the wrench (U1 N, U2..U4 N m) and integrate one tick to t_k+1.
 
     Mixer.clipped_rotor_speeds (inverse Eq. 9, per-rotor clip of the squared
-    speeds) then ``physics_substeps`` substeps of Plant.advance_steps.
+    speeds) held as the command (Plant.hold_command: ideal rotors take it at
+    once), then ``physics_substeps`` substeps of Plant.advance_steps.
     """
     if not (math.isfinite(u1) and math.isfinite(u2) and math.isfinite(u3)
             and math.isfinite(u4)):
@@ -604,11 +732,19 @@ def end_tick(params, state, istate, u1, u2, u3, u4):
     a, c = 0.25 * (t - y), 0.25 * (t + y)
     lo, hi = params[P_SQ_MIN], params[P_SQ_MAX]
     s1, s2, s3, s4 = a - 0.5 * pi, c - 0.5 * ro, a + 0.5 * pi, c + 0.5 * ro
-    state[13] = math.sqrt(lo if s1 < lo else hi if s1 > hi else s1)
-    state[14] = math.sqrt(lo if s2 < lo else hi if s2 > hi else s2)
-    state[15] = math.sqrt(lo if s3 < lo else hi if s3 > hi else s3)
-    state[16] = math.sqrt(lo if s4 < lo else hi if s4 > hi else s4)
+    w1 = math.sqrt(lo if s1 < lo else hi if s1 > hi else s1)
+    w2 = math.sqrt(lo if s2 < lo else hi if s2 > hi else s2)
+    w3 = math.sqrt(lo if s3 < lo else hi if s3 > hi else s3)
+    w4 = math.sqrt(lo if s4 < lo else hi if s4 > hi else s4)
+    state[S_COMMAND], state[S_COMMAND + 1], state[S_COMMAND + 2], state[S_COMMAND + 3] = \
+        w1, w2, w3, w4
+    lagged = params[P_LAGGED] != 0.0
+    if not lagged:              # ideal rotors are at the command at once
+        state[13], state[14], state[15], state[16] = w1, w2, w3, w4
     for _ in range(int(params[P_SUBSTEPS])):
-        _substep(params, state, istate)
+        if lagged:
+            _substep(params, state, istate, (w1, w2, w3, w4))
+        else:
+            _substep(params, state, istate, None)
         # PayloadModel.advance_to(steps * dt): the payload clock is this count.
         istate[I_STEPS] += 1
