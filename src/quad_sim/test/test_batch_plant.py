@@ -19,6 +19,7 @@ from numba import njit
 from quad_common.config import load_schedule, load_vehicle
 from quad_sim.batch import plant_kernel as pk
 from quad_sim.engine import OfflineRun, odometry_of
+from quad_sim.plant import Plant
 from quad_sim.scenario import DropEvent, FlowEvent, ForceEvent, load_scenario
 from quad_sim.simulator import DisturbanceForce, PayloadDrop, PayloadFlow, SimulatorCore
 
@@ -223,6 +224,50 @@ def test_refused_events_leave_the_plant_as_python_does(vehicle, schedule):
     fly(twin, lambda tick: (weight, 0.0, 0.0, 0.0), 600)
     assert twin.rejected == 5 and twin.istate[pk.I_REJECTED] == 5
     assert core.plant.payload_kg == 0.0
+
+
+@pytest.mark.parametrize('tau_s', MOTOR_TIME_CONSTANTS_S)
+def test_a_bare_plant_flies_and_saturates_like_python(vehicle, schedule, tau_s):
+    # Airborne at 2 m, moving, tilted, turning, rotors at four speeds; stepped as a
+    # tuner does (set_command, advance_steps), through wrenches inside and beyond
+    # the rotor limits (it touches the ground on the way).
+    vehicle = with_motors(vehicle, tau_s)
+    b = vehicle.thrust_coeff_n_s2
+    hover = math.sqrt((vehicle.airframe_mass_kg + 10.0) * vehicle.gravity_m_s2 / (4 * b))
+    tilt = math.sin(0.05)
+    state = [0.3, -0.2, 2.0, 0.4, -0.3, 0.1, tilt, -0.5 * tilt, 0.1, 0.0, 0.2, -0.1, 0.3,
+             0.95 * hover, hover, 1.05 * hover, 0.98 * hover]
+    state[9] = math.sqrt(1.0 - state[6] ** 2 - state[7] ** 2 - state[8] ** 2)
+    plant = Plant(vehicle, physics_dt_s=schedule.physics_dt_s, payload_kg=10.0, state=state)
+    substeps = schedule.physics_substeps
+    params, kstate, istate = pk.pack_bare_plant(plant, substeps)
+    assert tuple(kstate[pk.PLANT_STATE]) == plant.state_values
+    weight = plant.mass_kg * vehicle.gravity_m_s2
+    wrenches = [(weight, 0.0, 0.0, 0.0), (1.1 * weight, 0.4, -0.3, 0.2),
+                (4.0 * weight, 0.0, 0.0, 0.0),        # beyond the top speed
+                (0.0, 0.0, 0.0, 0.0),                 # below the bottom speed
+                (weight, 40.0, 0.0, -5.0),            # one side high, the other low
+                (0.9 * weight, -0.2, 0.5, -0.1)]
+    seen = set()
+    for tick in range(600):
+        wrench = wrenches[tick // 20 % len(wrenches)]
+        saturated = plant.set_command(wrench).saturated
+        plant.advance_steps(substeps)
+        assert pk.end_tick(params, kstate, istate, *wrench) == saturated, f'tick {tick}'
+        seen.add(saturated)
+        assert tuple(kstate[pk.PLANT_STATE]) == plant.state_values, f'tick {tick}'
+        assert tuple(kstate[pk.S_COMMAND:pk.S_COMMAND + 4]) == \
+            tuple(plant.rotor_speed_command_rad_s), f'tick {tick}'
+        assert pk.true_mass(params, kstate, istate) == plant.mass_kg
+        assert bool(istate[pk.I_ON_GROUND]) == plant.on_ground
+    assert seen == {False, True} and istate[pk.I_STEPS] == plant.step_count == 1200
+
+
+def test_a_bare_plant_needs_whole_substeps(vehicle):
+    plant = Plant(vehicle, position_m=(0.0, 0.0, 1.0))
+    for substeps in (0, 1.5, True):
+        with pytest.raises(ValueError, match='substeps'):
+            pk.pack_bare_plant(plant, substeps)
 
 
 @njit

@@ -1,15 +1,18 @@
 """Compiled :class:`quad_sim.simulator.SimulatorCore` (float for float).
 
 One vehicle's plant is three arrays made by :func:`pack_plant` and its
-queued events three more made by :func:`pack_events`. Per tick the engine
-calls, like :meth:`quad_sim.engine.OfflineRun.run` does on the core:
+queued events three more made by :func:`pack_events` (a
+:class:`~quad_sim.plant.Plant` flown without a core: :func:`pack_bare_plant`,
+and :func:`end_tick` alone). Per tick the engine calls, like
+:meth:`quad_sim.engine.OfflineRun.run` does on the core:
 
 1. :func:`begin_tick`: apply the events due at t_k (drops, flow profiles,
    disturbance forces, in the queue's order; refused ones are counted);
 2. :func:`odometry`: the decoded odometry of t_k
    (:func:`quad_sim.engine.odometry_of`);
 3. :func:`end_tick`: hold the wrench command (mixer clip) and integrate
-   ``physics_substeps`` RK4 substeps with variable mass and ground contact.
+   ``physics_substeps`` RK4 substeps with variable mass and ground contact;
+   it says whether the mixer clipped a rotor.
 
 Ideal motors (``motor_time_constant_s == 0``): the rotor speeds are the
 held command. First-order rotor lag: the rotor speeds are states chasing
@@ -163,15 +166,45 @@ def pack_plant(core, flow_points=None):
     istate : (ISTATE_SIZE,) int64
         Layouts: the ``P_*``, ``S_*`` / slices and ``I_*`` constants.
     """
-    plant = core.plant
     capacity = _flow_points_needed(core) if flow_points is None else int(flow_points)
+    return pack_bare_plant(core.plant, core.schedule.physics_substeps, capacity)
+
+
+def pack_bare_plant(plant, substeps, flow_points=None):
+    """(params, state, istate) of a :class:`~quad_sim.plant.Plant` flown without a core.
+
+    For a plant stepped directly (no event queue; e.g. built with an
+    explicit airborne ``state=``): :func:`end_tick` then does what
+    ``plant.set_command(wrench)`` followed by ``plant.advance_steps(substeps)``
+    does.
+
+    Parameters
+    ----------
+    plant : Plant
+        Ideal motors or first-order rotor lag.
+    substeps : int
+        RK4 substeps per :func:`end_tick` (>= 1).
+    flow_points : int or None
+        Capacity for a flow profile's points; default: the active flow's.
+
+    Returns
+    -------
+    As :func:`pack_plant`.
+    """
+    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+        raise ValueError(f'substeps must be a whole number >= 1, got {substeps!r}')
+    flow = plant.flow
+    if flow_points is not None:
+        capacity = int(flow_points)
+    else:
+        capacity = 0 if flow is None else len(flow.points)
     mixer, dyn, payload = plant.mixer, plant._params, plant._payload
     ix, iy, iz = dyn.inertia_kg_m2
     kdx, kdy, kdz = dyn.linear_drag_n_s_m
 
     params = np.zeros(PARAMS_SIZE)
     params[P_DT] = plant.physics_dt_s
-    params[P_SUBSTEPS] = core.schedule.physics_substeps
+    params[P_SUBSTEPS] = substeps
     params[P_MIX_B], params[P_MIX_LB], params[P_MIX_D] = mixer._b, mixer._lb, mixer._d
     params[P_SQ_MIN], params[P_SQ_MAX] = mixer._sq_min, mixer._sq_max
     # The constants dynamics._build_scalar_model derives, by the same expressions.
@@ -196,7 +229,6 @@ def pack_plant(core, flow_points=None):
     istate = np.zeros(ISTATE_SIZE, dtype=np.int64)
     istate[I_STEPS] = plant.step_count
     istate[I_ON_GROUND] = plant.on_ground
-    flow = plant.flow
     if flow is not None:
         if len(flow.points) > capacity:
             raise ValueError(f'the active flow has {len(flow.points)} points, '
@@ -723,6 +755,9 @@ def end_tick(params, state, istate, u1, u2, u3, u4):
     Mixer.clipped_rotor_speeds (inverse Eq. 9, per-rotor clip of the squared
     speeds) held as the command (Plant.hold_command: ideal rotors take it at
     once), then ``physics_substeps`` substeps of Plant.advance_steps.
+
+    Returns True when a rotor's squared speed was clipped to its limits
+    (``SaturationReport.saturated`` of ``Plant.set_command``).
     """
     if not (math.isfinite(u1) and math.isfinite(u2) and math.isfinite(u3)
             and math.isfinite(u4)):
@@ -732,6 +767,8 @@ def end_tick(params, state, istate, u1, u2, u3, u4):
     a, c = 0.25 * (t - y), 0.25 * (t + y)
     lo, hi = params[P_SQ_MIN], params[P_SQ_MAX]
     s1, s2, s3, s4 = a - 0.5 * pi, c - 0.5 * ro, a + 0.5 * pi, c + 0.5 * ro
+    saturated = ((s1 < lo) | (s1 > hi) | (s2 < lo) | (s2 > hi) | (s3 < lo) | (s3 > hi)
+                 | (s4 < lo) | (s4 > hi))
     w1 = math.sqrt(lo if s1 < lo else hi if s1 > hi else s1)
     w2 = math.sqrt(lo if s2 < lo else hi if s2 > hi else s2)
     w3 = math.sqrt(lo if s3 < lo else hi if s3 > hi else s3)
@@ -748,3 +785,4 @@ def end_tick(params, state, istate, u1, u2, u3, u4):
             _substep(params, state, istate, None)
         # PayloadModel.advance_to(steps * dt): the payload clock is this count.
         istate[I_STEPS] += 1
+    return saturated
