@@ -24,8 +24,9 @@ The experiment (issue #8 item 1): from hover/rest, a position step to
   cache load are reported beside it.
 * sequential: the same ``N`` vehicles one after the other on the Python
   engine (``run_many``), and the numpy floor at that batch size
-  (:func:`numpy_floor`): what batching the vehicles as numpy arrays could
-  reach (why the kernels are compiled).
+  (:func:`numpy_floor`): the cost of one numpy operation on ``N`` floats,
+  which bounds what batching the vehicles as numpy arrays could reach (why
+  the kernels are compiled).
 
 Each side's steps/s is the best of ``--repeats`` interleaved runs, in CPU
 time of this (single-threaded) process, so that the other work on a shared
@@ -146,38 +147,17 @@ def batched_run(vehicles: int) -> tuple[float, np.ndarray]:
 def numpy_floor(rows: int) -> dict:
     """What batching over vehicles with numpy could reach at ``rows`` vehicles.
 
-    * one numpy ufunc call on ``(rows,)`` float arrays (``np.multiply(a, b,
-      out=c)``), µs: the cost of every array operation of a batched step,
-      whatever it computes, at this batch size;
-    * the tuner's batched attitude closed loop (``AttitudeObjective``: the
-      rotational plant in 2 RK4 substeps per tick and the FOPI/FOPD cascade,
-      numpy over rows, bit-equal to the scalar node code) with about ``rows``
-      rows: row-ticks per CPU second. It is a *subset* of one vehicle-step of
-      the full engine (no translation, ground contact, position controller or
-      estimator), so a batched full engine is slower than this at this size.
+    One numpy ufunc call on ``(rows,)`` float arrays (``np.multiply(a, b,
+    out=c)``), µs: the cost of every array operation of a numpy-batched
+    step, whatever it computes, at this batch size (why the batch engine is
+    compiled instead).
     """
-    from quad_sim.tuning.config import load_tuning_config
-    from quad_sim.tuning.objective import AttitudeObjective
     a, b, c = np.random.default_rng(1).random((3, rows))
     calls = 200_000
     start = time.process_time()
     for _ in range(calls):
         np.multiply(a, b, out=c)
-    op_us = (time.process_time() - start) / calls * 1e6
-    objective = AttitudeObjective('fopid', load_tuning_config())
-    population = max(1, round(rows / len(objective.experiments)))
-    lo, hi = objective.space.bounds.T
-    x = lo + np.random.default_rng(1).random((population, lo.size)) * (hi - lo)
-    objective.evaluate(x[:1])        # warm
-    start = time.process_time()
-    objective.evaluate(x)
-    cpu_s = time.process_time() - start
-    batch_rows = population * len(objective.experiments)
-    ticks = objective.n_ticks
-    return {'numpy_op_us': op_us, 'attitude_subset_rows': batch_rows,
-            'attitude_subset_row_steps_per_s': batch_rows * ticks / cpu_s,
-            'attitude_subset_us_per_tick': cpu_s / ticks * 1e6,
-            'ops_per_tick_at_op_cost': cpu_s / ticks * 1e6 / op_us}
+    return {'numpy_op_us': (time.process_time() - start) / calls * 1e6}
 
 
 def profile_table(profile: cProfile.Profile, top: int) -> str:
@@ -266,11 +246,6 @@ def main(argv=None) -> int:
               f'({args.vehicles},) floats costs {floor["numpy_op_us"]:.2f} us, so the goal '
               f'(500,000 vehicle-steps/s = {budget_us:.0f} us per batched step) allows '
               f'{budget_us / floor["numpy_op_us"]:.0f} array operations per step.')
-        print(f'the tuner\'s batched attitude loop alone (rotational plant + FOPI/FOPD '
-              f'cascade, {floor["attitude_subset_rows"]} rows): '
-              f'{floor["attitude_subset_row_steps_per_s"]:.0f} row-steps/s, '
-              f'{floor["attitude_subset_us_per_tick"]:.0f} us per batched step '
-              f'(~{floor["ops_per_tick_at_op_cost"]:.0f} array operations)')
     if args.profile:
         profile = cProfile.Profile()
         engine_run(profile)

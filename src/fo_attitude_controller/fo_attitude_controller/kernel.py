@@ -287,8 +287,9 @@ def set_hover_thrust(params, state, thrust_n):
 
 
 @numba.njit(cache=True)
-def _wrap_angle(angle_rad):
-    # cascade.wrap_angle_rad; numba's float % has Python's sign rule.
+def wrap_angle(angle_rad):
+    """``cascade.wrap_angle_rad``: the angle wrapped to (-pi, pi], rad."""
+    # numba's float % has Python's sign rule, so this is the same float.
     return math.pi - (math.pi - angle_rad) % _TWO_PI
 
 
@@ -372,7 +373,7 @@ def _loop_update(params, state, loop, error, measurement):
             state[s + LS_Y0] = measurement
             state[s + LS_Y_PREV] = measurement
         if params[p + LP_ANGULAR] != 0.0:
-            state[s + LS_Y_UNWRAPPED] += _wrap_angle(measurement - state[s + LS_Y_PREV])
+            state[s + LS_Y_UNWRAPPED] += wrap_angle(measurement - state[s + LS_Y_PREV])
             state[s + LS_Y_PREV] = measurement
             d = _operator_step(params, state, int(differentiator), state[s + LS_Y_UNWRAPPED])
         else:
@@ -451,10 +452,10 @@ def attitude_step(params, state, stamp_ns, odom13, has_attitude_sp, attitude_sp_
         raise NonFiniteInputError('non-finite setpoint, attitude or body rate')
     rows = _element_pointer(params, 0), _element_pointer(state, 0)
     # Angle loops -> Euler-rate setpoints; Eq. (4) inverse -> body-rate setpoints.
-    roll_dot = _loop_update(*rows, LOOP_ROLL_ANGLE, _wrap_angle(sp_roll - roll), roll)
-    pitch_dot = _loop_update(*rows, LOOP_PITCH_ANGLE, _wrap_angle(sp_pitch - pitch),
+    roll_dot = _loop_update(*rows, LOOP_ROLL_ANGLE, wrap_angle(sp_roll - roll), roll)
+    pitch_dot = _loop_update(*rows, LOOP_PITCH_ANGLE, wrap_angle(sp_pitch - pitch),
                              pitch)
-    yaw_dot = _loop_update(*rows, LOOP_YAW_ANGLE, _wrap_angle(sp_yaw - yaw), yaw)
+    yaw_dot = _loop_update(*rows, LOOP_YAW_ANGLE, wrap_angle(sp_yaw - yaw), yaw)
     sphi, cphi = math.sin(roll), math.cos(roll)
     stheta, ctheta = math.sin(pitch), math.cos(pitch)
     p_sp = roll_dot - stheta * yaw_dot

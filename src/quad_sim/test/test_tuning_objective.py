@@ -1,11 +1,10 @@
 """The batched tuning objective against the one-candidate run on the full plant.
 
 Both rotor models are covered: the shipped experiments fly the vehicle's
-ideal rotors and a 20 ms rotor lag in one batch (rotor speeds are states);
-the ideal rotors alone use the 7-state batch.
+ideal rotors and a 20 ms rotor lag in one batch; the ideal rotors alone too.
 
-``AttitudeObjective.evaluate`` flies a whole population with the vectorised
-rotational model and cascade of quad_sim.tuning.batched;
+``AttitudeObjective.evaluate`` flies a whole population in compiled code
+(quad_sim.tuning.compiled: the attitude stage's and the plant's kernels);
 ``evaluate_scalar`` flies each candidate alone with the controller the node
 builds (``build_attitude_stage`` -> ``AttitudeStage``) on the full 6-DOF
 ``Plant``. They must agree for every candidate and every term (ITAE per
@@ -21,13 +20,14 @@ from __future__ import annotations
 import dataclasses
 import math
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from quad_common.config import load_vehicle
 
-from quad_sim.tuning.batched import loop_specs
+from quad_sim.tuning.compiled import loop_specs
 from quad_sim.tuning.config import load_tuning_config
 from quad_sim.tuning.objective import AttitudeObjective, evaluate_scalar
 
@@ -224,3 +224,22 @@ def test_position_term_of_the_compiled_batch_equals_the_python_engine(controller
     # A step of about 1 m flown for 3 s: a positive, finite ITAE, different per candidate.
     assert np.all(np.isfinite(batched.position_itae)) and np.all(batched.position_itae > 0)
     assert len(set(batched.position_itae.tolist())) == len(x)
+
+
+def test_grunwald_letnikov_candidates_equal_the_node_code_path(tmp_path):
+    """The compiled objective flies either fractional method the node can run."""
+    shipped = (Path(__file__).resolve().parents[3] / 'config' / 'fo_ib.yaml').read_text()
+    assert 'controller: fopid' in shipped
+    params = tmp_path / 'fo_ib.yaml'
+    params.write_text(shipped.replace(
+        'controller: fopid',
+        'controller: fopid\n    fopid.fractional.method: grunwald_letnikov', 1))
+    vehicle = load_vehicle()
+    obj = AttitudeObjective('fopid', load_tuning_config(vehicle=vehicle), vehicle=vehicle,
+                            params_path=params)
+    assert obj.controller_for(obj.current_vector()).gains.fractional.method == \
+        'grunwald_letnikov'
+    x = candidates('fopid', 1)
+    batched = obj.evaluate(x)
+    for i in range(len(x)):
+        assert_same(batched, evaluate_scalar(obj, x[i]), i, f'GL candidate {i}')

@@ -32,12 +32,13 @@ of ``weight * ITAE`` plus the penalties of :class:`~.config.PenaltyConfig`
 (divergence, rotor saturation, torque-limit saturation) and the optional
 position term.
 
-:class:`AttitudeObjective` evaluates an ``(n, d)`` population with the
-vectorised closed loop of :mod:`.batched`; :func:`evaluate_scalar` flies the
-same experiments one candidate at a time with the scalar controller the node
-builds (``build_attitude_stage`` -> ``AttitudeStage``) on the full 6-DOF
-:class:`~quad_sim.plant.Plant`. The trajectories agree bit for bit, the ITAE
-(summed in another order) to ~1e-15 (``test_tuning_objective.py``).
+:class:`AttitudeObjective` evaluates an ``(n, d)`` population in compiled
+code (:mod:`.compiled`: the attitude stage's and the plant's numba kernels);
+:func:`evaluate_scalar` flies the same experiments one candidate at a time
+with the scalar controller the node builds (``build_attitude_stage`` ->
+``AttitudeStage``) on the full 6-DOF :class:`~quad_sim.plant.Plant`. The
+trajectories agree bit for bit, the ITAE (summed in another order) to
+~1e-15 (``test_tuning_objective.py``).
 """
 
 from __future__ import annotations
@@ -61,15 +62,13 @@ from fo_attitude_controller.parameters import PARAMETERS, build_attitude_stage
 
 from quad_sim.metrics import itae as itae_trapezoid
 from quad_sim.plant import Plant
-from quad_sim.tuning.batched import (BatchCascade, BatchRotation, LoopSpec, loop_specs,
-                                     wrap_angle)
+from quad_sim.tuning.compiled import (T_DIVERGED, TERMS, LoopSpec, first_tick_at, hover_plant,
+                                      loop_specs, simulate)
 from quad_sim.tuning.config import (AXES, CONTROLLER_SET, ExperimentConfig, PenaltyConfig,
                                     TuningConfig, TuningSpace)
 
 #: Parameters the orchestrator sets on every node (not in a controller set's file).
 _COMMON_PARAMETERS = ('mode', 'config_dir', 'use_sim_time', 'deadline_timeout_s')
-#: Altitude of the scalar reference's hover start, m: far from the ground for any T.
-_REFERENCE_ALTITUDE_M = 1000.0
 
 
 class TuningModelError(RuntimeError):
@@ -297,10 +296,6 @@ class AttitudeObjective:
         self._operators: dict = {}
         if controller == 'fopid':
             cfg = self._base_gains.fractional
-            if cfg.method != 'oustaloup':
-                raise ConfigError(str(self.params_path), 'fopid.fractional.method',
-                                  f'is {cfg.method!r}; the vectorised tuner runs Oustaloup '
-                                  'operators only')
             self._operator_options = dict(
                 method=cfg.method,
                 oustaloup_band_rad_s=(cfg.oustaloup_low_rad_s, cfg.oustaloup_high_rad_s),
@@ -394,84 +389,16 @@ class AttitudeObjective:
     def evaluate(self, x: np.ndarray) -> Evaluation:
         """All objective terms of the population ``x`` (n, d), vectorised over n."""
         x = np.atleast_2d(np.asarray(x, dtype=float))
-        specs = [self.loop_specs_for(xi) for xi in x]
-        n, n_exp = len(specs), len(self.experiments)
-        terms = self._simulate(specs)
-        shaped = [a.reshape(n, n_exp) for a in terms]
+        terms = simulate(self, [self.loop_specs_for(xi) for xi in x])
+        shaped = [terms[:, :, i] for i in range(TERMS)]
+        shaped[T_DIVERGED] = shaped[T_DIVERGED] != 0.0
         if self.experiment.position_step.enabled:
             position = self.position_itaes(x)
         else:
-            position = np.full(n, math.nan)
+            position = np.full(len(x), math.nan)
         cost = combine_cost(*shaped, position, self.experiments, self.experiment,
                             self.penalties)
         return Evaluation(cost, *shaped, position, self.experiments)
-
-    def _simulate(self, specs) -> tuple[np.ndarray, ...]:
-        n_exp = len(self.experiments)
-        n_cand = len(specs)
-        rows = n_cand * n_exp
-        cascade = BatchCascade([s[0] for s in specs], [s[1] for s in specs],
-                               self._base_gains.anti_windup.mode, self.control_dt_s, n_exp)
-        lags = np.tile([float(self.vehicle_for(e).motor_time_constant_s)
-                        for e in self.experiments], n_cand)
-        plant = BatchRotation(self.vehicle, rows, self.physics_dt_s,
-                              self.hover_rotor_speed_rad_s, lags)
-        setpoint = np.tile(np.array([e.setpoint_rad for e in self.experiments]).T, n_cand)
-        moment = np.tile(np.array([e.moment_n_m for e in self.experiments]).T, n_cand)
-        is_moment = np.tile(np.array([e.kind == 'moment' for e in self.experiments]), n_cand)
-        band = self.experiment.moment_band_rad
-        k_within = _first_tick_at(self.experiment.moment_within_s, self.control_dt_s)
-        dt = self.control_dt_s
-        half_dt = 0.5 * dt
-        mg = self.mass_kg * self.gravity_m_s2
-        e_max = self.penalties.max_angle_error_rad
-        r_max = self.penalties.max_rate_rad_s
-        itae = np.zeros(rows)
-        w_prev = np.zeros(rows)
-        alive = np.ones(rows, dtype=bool)
-        last_good = np.zeros(rows)
-        rotor_sat = np.zeros(rows)
-        torque_sat = np.zeros(rows)
-        excess = np.zeros(rows)
-        variation = np.zeros(rows)
-        prev_torque = None
-        k_half = self.n_ticks // 2
-        # Diverging rows may overflow to inf/NaN; they are masked, never read.
-        with np.errstate(all='ignore'):
-            for k in range(self.n_ticks + 1):
-                t = k * dt
-                rpy, rates = plant.attitude()
-                if k < self.n_ticks:
-                    torque, error = cascade.update(setpoint, rpy, rates)
-                else:
-                    error = wrap_angle(setpoint - rpy)
-                abs_e = np.abs(error)
-                w = t * (abs_e[0] + abs_e[1] + abs_e[2])
-                # Written so that NaN counts as out of the limits.
-                ok = (np.max(abs_e, axis=0) <= e_max) & (np.max(np.abs(rates), axis=0) <= r_max)
-                alive &= ok
-                if k > 0:
-                    itae = np.where(alive, itae + half_dt * (w_prev + w), itae)
-                last_good = np.where(alive, t, last_good)
-                if k >= k_within and math.isfinite(band):
-                    over = (abs_e[0] + abs_e[1] + abs_e[2]) - band
-                    excess = np.where(alive & is_moment & (over > 0.0), excess + over * dt,
-                                      excess)
-                w_prev = w
-                if k == self.n_ticks:
-                    break
-                if k > k_half:
-                    d = np.abs(torque - prev_torque)
-                    variation = np.where(alive, variation + (d[0] + d[1] + d[2]), variation)
-                prev_torque = torque
-                u1 = mg / (np.cos(rpy[0]) * np.cos(rpy[1]))
-                saturated = plant.set_command(u1, torque[0] + moment[0], torque[1] + moment[1],
-                                              torque[2] + moment[2])
-                rotor_sat = np.where(alive & saturated, rotor_sat + dt, rotor_sat)
-                torque_sat = np.where(alive & cascade.torque_saturated, torque_sat + dt,
-                                      torque_sat)
-                plant.advance(self.substeps)
-        return itae, ~alive, last_good, rotor_sat, torque_sat, excess, variation
 
     # -- optional full closed loop ------------------------------------------------
     def _position_run(self, x):
@@ -548,17 +475,10 @@ def evaluate_scalar(objective: AttitudeObjective, x) -> Evaluation:
     terms = np.zeros((7, n_exp))
     k_half = objective.n_ticks // 2
     band = objective.experiment.moment_band_rad
-    k_within = _first_tick_at(objective.experiment.moment_within_s, dt)
+    k_within = first_tick_at(objective.experiment.moment_within_s, dt)
     for j, exp in enumerate(objective.experiments):
         stage = build_attitude_stage(values, dt)
-        vehicle = objective.vehicle_for(exp)
-        probe = Plant(vehicle, physics_dt_s=objective.physics_dt_s,
-                      payload_kg=objective.experiment.payload_kg,
-                      position_m=(0.0, 0.0, _REFERENCE_ALTITUDE_M))
-        state = probe.state_vector
-        state[13:17] = objective.hover_rotor_speed_rad_s
-        plant = Plant(vehicle, physics_dt_s=objective.physics_dt_s,
-                      payload_kg=objective.experiment.payload_kg, state=state)
+        plant = hover_plant(objective, exp)
         sp = exp.setpoint_rad
         times, weighted_errors = [], []
         diverged = False
@@ -617,11 +537,6 @@ def evaluate_scalar(objective: AttitudeObjective, x) -> Evaluation:
                         objective.penalties)
     return Evaluation(cost, itae, diverged, last_good, rotor_sat, torque_sat, excess,
                       variation, position, objective.experiments)
-
-
-def _first_tick_at(time_s: float, dt_s: float) -> int:
-    """First tick index k with k dt >= time_s (round-off tolerant)."""
-    return max(0, math.ceil(time_s / dt_s - 1e-9))
 
 
 __all__ = ['AttitudeObjective', 'Evaluation', 'Experiment', 'TuningModelError',
