@@ -5,12 +5,13 @@
    (random points of the ``config/tuning.yaml`` search box, both
    controllers, all experiments):
 
-   * batched: ``AttitudeObjective.evaluate`` on the whole population at once;
+   * batched: ``AttitudeObjective.evaluate`` on the whole population at once
+     (compiled kernels, ``quad_sim.tuning.compiled``);
    * loop (batched code, one candidate per call): the same objective called
      once per candidate;
    * loop (scalar reference): ``evaluate_scalar``, the node's controller on
-     the full 6-DOF plant, one candidate at a time (what a tuner without the
-     vectorised model would run).
+     the full 6-DOF plant in Python, one candidate at a time (what a tuner
+     without the compiled kernels would run).
 
 2. Wall time of the full comparison ``tune_gains --algorithm all`` at the
    default budget and runs (both controllers), in worker processes

@@ -19,6 +19,17 @@ SHORT_S = {'constant_mass': 8.0, 'airdrop': 22.0, 'spraying': 25.0, 'disturbance
            'rectangle': 16.0, 'spiral': 16.0}
 
 
+def _missing_ticks(bag_dir, topic: str, every_ticks: int, last_tick: int) -> str:
+    """Which due ticks of a stamped topic the bag lacks (start, middle or end of the run)."""
+    stamps = set()
+    for message in open_bag(bag_dir).messages([topic]):
+        stamp = message.deserialize().header.stamp
+        stamps.add(stamp.sec * 1_000_000_000 + stamp.nanosec)
+    due = range(0, last_tick + 1, every_ticks)
+    missing = [k for k in due if SCHEDULE.tick_time_ns(k) not in stamps]
+    return f'{len(missing)} due ticks missing: {missing[:3]} .. {missing[-3:]}'
+
+
 @pytest.mark.parametrize('name', sorted(SHORT_S))
 def test_scenario_completes_records_and_passes(name, tmp_path):
     duration_s = SHORT_S[name]
@@ -39,7 +50,10 @@ def test_scenario_completes_records_and_passes(name, tmp_path):
     for topic in ('/quad/attitude_setpoint', '/quad/thrust_setpoint', '/quad/mass_estimate',
                   '/quad/disturbance_estimate', '/quad/position_controller/altitude_terms',
                   '/quad/position_controller/tracking_errors'):
-        assert counts[topic] == position_ticks + 1, topic
+        assert counts[topic] == position_ticks + 1, \
+            f'{topic}: {counts[topic]} recorded; ' \
+            f'{_missing_ticks(tmp_path / "bag", topic, SCHEDULE.position_every_ticks, ticks)}\n' \
+            f'{result.stdout[-3000:]}'
     assert counts['/quad/true_mass'] >= ticks // SCHEDULE.truth_every_ticks
     assert counts['/quad/setpoint/pose'] >= 1
 
