@@ -123,11 +123,11 @@ def summary_rows(r: dict) -> list[tuple]:
     rows.append(('position stage, integral backstepping vs PID (us/update)',
                  f'{ib["median_us"]:.1f}', f'PID {pp["median_us"]:.1f}', f'{ib["x_pid"]:.2f}x',
                  ''))
-    for controller, t in (r['tuning'].get('parsed') or {}).items():
-        if 'batched' in t and 'loop' in t:
-            rows.append((f'tuning: batched ITAE evaluations/s ({controller}, population 30)',
-                         f'{t["batched"]:.1f}', f'one at a time {t["loop"]:.1f}',
-                         f'{t["batched"] / t["loop"]:.1f}x', ''))
+    for controller, t in parse_tuning(r['tuning']['stdout']).items():
+        if 'batched' in t and 'scalar' in t:
+            rows.append((f'tuning: compiled ITAE evaluations/s ({controller}, population 30)',
+                         f'{t["batched"]:.1f}', f'scalar Python reference {t["scalar"]:.1f}',
+                         f'{t["scalar_ratio"]:.0f}x', ''))
     rec = r['recorder']['figures']
     lossless = [x for x in rec if x['lost'] == 0]
     if lossless:
@@ -141,7 +141,7 @@ def summary_rows(r: dict) -> list[tuple]:
 
 
 def parse_tuning(stdout: str) -> dict:
-    """Per controller (fopid, pid): evaluations/s batched and one at a time (its text)."""
+    """Per controller (fopid, pid): evaluations/s batched, one per call and scalar (its text)."""
     out: dict = {}
     section = None
     for line in stdout.splitlines():
@@ -157,6 +157,11 @@ def parse_tuning(stdout: str) -> dict:
                 text.split(')', 1)[1].split('/s')[0])
         elif text.startswith('loop, batched code'):
             out.setdefault(section, {})['loop'] = float(text.split('call', 1)[1].split('/s')[0])
+        elif text.startswith('loop, scalar plant'):
+            out.setdefault(section, {})['scalar'] = float(
+                text.split('controller', 1)[1].split('/s')[0])
+            # The benchmark's own ratio, of the unrounded times.
+            out[section]['scalar_ratio'] = float(text.split('batched is ', 1)[1].split('x')[0])
     return out
 
 
@@ -294,7 +299,6 @@ def main(argv=None) -> int:
             '8', '16'], j / 'recorder.json')
         results['tuning'] = run('Tuning objective', [
             'bench/bench_tuning.py', '--skip-full'], None)
-        results['tuning']['parsed'] = parse_tuning(results['tuning']['stdout'])
     total_s = time.monotonic() - t0
     if not q:
         LAST_RUN.parent.mkdir(parents=True, exist_ok=True)
