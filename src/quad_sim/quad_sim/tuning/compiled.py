@@ -132,7 +132,7 @@ def hover_plant(objective, experiment) -> Plant:
 def simulate(objective, specs: list[LoopSpecs]) -> np.ndarray:
     """(n_candidates, n_experiments, TERMS) terms of every candidate in every experiment."""
     timeout_s = objective.node_values(objective.current_vector())['setpoint_timeout_s']
-    aw_mode = objective._base_gains.anti_windup.mode
+    aw_mode = objective.anti_windup_mode
     stages = [attitude_kernel.pack_attitude(candidate_stage(s, aw_mode, objective.control_dt_s,
                                                             timeout_s)) for s in specs]
     attitude_params = attitude_kernel.stack_rows([p for p, _ in stages])

@@ -311,6 +311,11 @@ class AttitudeObjective:
                 return group, f.name
         raise ConfigError(self._source, name, 'not a gain of the controller')
 
+    @property
+    def anti_windup_mode(self) -> str:
+        """The cascade's anti-windup mode: the parameter file's (it is not tuned)."""
+        return self._base_gains.anti_windup.mode
+
     def vehicle_for(self, experiment: Experiment):
         """The vehicle ``experiment`` flies: :attr:`vehicle`, with its rotor lag if set."""
         if experiment.motor_time_constant_s is None:
