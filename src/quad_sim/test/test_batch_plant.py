@@ -18,6 +18,7 @@ from numba import njit
 
 from quad_common.config import load_schedule, load_vehicle
 from quad_sim.batch import plant_kernel as pk
+from quad_sim.dynamics import ROTOR_SPEEDS
 from quad_sim.engine import OfflineRun, odometry_of
 from quad_sim.plant import Plant
 from quad_sim.scenario import DropEvent, FlowEvent, ForceEvent, load_scenario
@@ -288,7 +289,7 @@ def test_microbenchmark(vehicle, schedule, tau_s):
     out13 = np.zeros(13)
     u1, tick_ns = hover_thrust(core), schedule.tick_time_ns(1)
     # Lagged rotors start at the hover speed, or they sink it to the ground.
-    state[pk.ROTOR_SPEEDS] = math.sqrt(u1 / (4 * vehicle.thrust_coeff_n_s2))
+    state[ROTOR_SPEEDS] = math.sqrt(u1 / (4 * vehicle.thrust_coeff_n_s2))
     start = time.perf_counter()
     _ticks(params, state, istate, *events, out13, u1, tick_ns, 1)
     compile_s = time.perf_counter() - start

@@ -21,8 +21,8 @@ and while resting on the ground. ``params[P_LAGGED]`` chooses per vehicle;
 the two models are compiled apart, so the ideal path runs no lag code.
 
 The trajectory rows read the plant's 17 values as ``state[PLANT_STATE]``
-(or its POSITION, VELOCITY, ... slices) and the true mass with
-:func:`true_mass`.
+(within it, :mod:`quad_sim.dynamics`' POSITION, VELOCITY, ... slices) and
+the true mass with :func:`true_mass`.
 
 Every step function repeats the Python code's float operations in its order
 (:mod:`quad_sim.dynamics` ``step_ideal_motors`` and ``step``,
@@ -46,6 +46,7 @@ from numba.extending import overload
 from quad_common.kernel_math import rotate_world_to_body
 from quad_common.rotations import unit_quaternion
 
+from quad_sim.dynamics import STATE_SIZE
 from quad_sim.payload import DROP_TOLERANCE_KG, FlowProfile, FlowProfileError
 from quad_sim.simulator import DisturbanceForce, PayloadDrop, PayloadFlow
 
@@ -81,12 +82,7 @@ PARAMS_SIZE = 24
 #: and velocity (3) m/s in world, quaternion xyzw (4), body rates (3) rad/s,
 #: rotor speeds (4) rad/s (equal to the held command with ideal motors,
 #: lagging behind it with ``motor_time_constant_s > 0``).
-PLANT_STATE = slice(0, 17)
-POSITION = slice(0, 3)
-VELOCITY = slice(3, 6)
-QUATERNION = slice(6, 10)
-BODY_RATES = slice(10, 13)
-ROTOR_SPEEDS = slice(13, 17)
+PLANT_STATE = slice(0, STATE_SIZE)
 S_FORCE = 17             # disturbance force (3), world, N
 S_REF_PAYLOAD = 20       # payload at the last payload event, kg
 S_REF_CUM = 21           # the flow's cumulative release at that event, kg
