@@ -168,7 +168,10 @@ def wiring(controller_set: str, estimator: str,
              'attitude_controller': {topics.WRENCH_CMD: wrench_consumers + recorder}}
     if fo_ib:
         position[topics.POSITION_CTRL_ALTITUDE_TERMS] = (0 if kalman else 1) + recorder
-        nodes['mass_estimator'] = {topics.MASS_ESTIMATE: 1 + recorder}
+        # The position controller's gated input and the attitude controller's
+        # failsafe thrust (a plain subscription): miss one and the estimator
+        # could start before the recorder matched it.
+        nodes['mass_estimator'] = {topics.MASS_ESTIMATE: 2 + recorder}
     if watched:
         for name, outputs in nodes.items():
             outputs[HEARTBEATS[name]] += 1
