@@ -79,7 +79,7 @@ from numba.extending import intrinsic
 from quad_common.kernel_math import quaternion_to_euler
 
 from fo_attitude_controller.cascade import (AxisLoop, CascadeAttitudeController,
-                                            NonFiniteInputError)
+                                            NonFiniteInputError, wrap_angle_rad)
 from fo_attitude_controller.fractional import (BackwardDifference, BackwardEulerIntegrator,
                                                ChainOperator, GrunwaldLetnikovOperator,
                                                Identity, OustaloupOperator)
@@ -113,8 +113,6 @@ S_LOOPS = 2
 LS_EXCESS, LS_FIRST, LS_Y0, LS_Y_PREV, LS_Y_UNWRAPPED, LS_D_FILT = range(6)
 LOOP_STATE = 6
 S_OPERATORS = S_LOOPS + N_LOOPS * LOOP_STATE
-
-_TWO_PI = 2.0 * math.pi
 
 
 def _numpy_openblas() -> str:
@@ -286,11 +284,8 @@ def set_hover_thrust(params, state, thrust_n):
     state[S_HOVER_THRUST] = thrust_n
 
 
-@numba.njit(cache=True)
-def wrap_angle(angle_rad):
-    """``cascade.wrap_angle_rad``: the angle wrapped to (-pi, pi], rad."""
-    # numba's float % has Python's sign rule, so this is the same float.
-    return math.pi - (math.pi - angle_rad) % _TWO_PI
+#: ``cascade.wrap_angle_rad`` itself, compiled (numba's float % has Python's sign rule).
+wrap_angle = numba.njit(cache=True)(wrap_angle_rad)
 
 
 @numba.njit(cache=True)

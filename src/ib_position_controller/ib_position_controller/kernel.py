@@ -55,6 +55,7 @@ from quad_common.kernel_math import clip, quaternion_to_euler, rotate_body_to_wo
 
 from ib_position_controller.backstepping import IntegralBacksteppingController
 from ib_position_controller.pid_position import PidPositionController
+from ib_position_controller.reference import _wrap as reference_wrap
 from ib_position_controller.stage import POSE, PositionStage
 
 __all__ = ['PositionArrays', 'pack_position', 'position_step', 'stack_positions']
@@ -307,10 +308,8 @@ def _hypot(a, b):
     return math.ldexp(h, exponent)
 
 
-@njit(cache=True)
-def _wrap(angle_rad):
-    """Angle wrapped by atan2(sin, cos) as ``reference._wrap``, rad."""
-    return math.atan2(math.sin(angle_rad), math.cos(angle_rad))
+#: ``reference._wrap`` itself, compiled: the angle wrapped by atan2(sin, cos), rad.
+_wrap = njit(cache=True)(reference_wrap)
 
 
 @njit(cache=True)

@@ -49,6 +49,9 @@ ROW_WRENCH = slice(15, 19)
 ROW_REFERENCE = slice(19, 22)
 ROW_DISTURBANCE_ESTIMATE = slice(22, 25)
 ROW_WIDTH = 25
+# The first columns, as numba takes them (a slice object is not a compile-time constant).
+_WRENCH, _REFERENCE, _DISTURBANCE_ESTIMATE = (ROW_WRENCH.start, ROW_REFERENCE.start,
+                                               ROW_DISTURBANCE_ESTIMATE.start)
 
 
 class BatchTrajectory(NamedTuple):
@@ -133,8 +136,9 @@ class BatchRun:
                                  f'{run.duration_s} s, {run.schedule}')
         self.schedule = first.schedule
         self.last_tick = int(round(first.duration_s / first.schedule.tick_period_s))
-        self.gravity_m_s2 = first.vehicle.gravity_m_s2
         self._arrays = _stack([_pack(run) for run in runs])
+        # Each vehicle's own g: the failsafe thrust m-hat g of its attitude stage.
+        self._gravity_m_s2 = np.array([run.vehicle.gravity_m_s2 for run in runs])
 
     @property
     def vehicles(self) -> int:
@@ -152,7 +156,7 @@ class BatchRun:
         arrays = [a.copy() for a in self._arrays]     # a BatchRun can be run again
         _fly(*arrays, rows, self.last_tick, schedule.tick_ns,
              schedule.position_every_ticks, schedule.estimator_every_ticks,
-             self.gravity_m_s2, record)
+             self._gravity_m_s2, record)
         # As OfflineRun stamps its rows: the integer stamp in ns, times 1e-9.
         stamps_ns = np.arange(ticks, dtype=np.int64) * schedule.tick_ns if record else \
             np.array([self.last_tick * schedule.tick_ns], dtype=np.int64)
@@ -218,15 +222,15 @@ def _decoded_attitude_setpoint(roll_rad, pitch_rad, yaw_rad):
 @numba.njit(cache=True)
 def _record(row, plant_params, plant_state, plant_istate, mass_estimate, wrench, reference,
             d_hat):
-    for c in range(17):
+    for c in range(ROW_MASS):
         row[c] = plant_state[c]
     row[ROW_MASS] = plant_kernel.true_mass(plant_params, plant_state, plant_istate)
     row[ROW_MASS_ESTIMATE] = mass_estimate
     for c in range(4):
-        row[15 + c] = wrench[c]
+        row[_WRENCH + c] = wrench[c]
     for c in range(3):
-        row[19 + c] = reference[c]
-        row[22 + c] = d_hat[c]
+        row[_REFERENCE + c] = reference[c]
+        row[_DISTURBANCE_ESTIMATE + c] = d_hat[c]
 
 
 @numba.njit(cache=True)
@@ -271,7 +275,7 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
                 mass_estimate = estimator_kernel.estimator_step(
                     ep, est, stamp_ns, odom, has_terms, terms_stamp, z8, bracket)
                 has_mass = True
-                attitude_kernel.set_hover_thrust(ap, ast, mass_estimate * gravity_m_s2)
+                attitude_kernel.set_hover_thrust(ap, ast, mass_estimate * gravity_m_s2[i])
             if tick % position_every == 0:
                 position_kernel.position_step(qp, qs, qn, qv, qt, stamp_ns, odom, has_mass,
                                               mass_estimate, out)
