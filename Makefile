@@ -2,6 +2,7 @@
 #   make run    set up if needed, fly `airdrop` with fo_ib and pid, print the comparison
 #   make test   set up if needed, colcon build + colcon test + system tests
 #   make bench  every benchmark -> docs/benchmarks.md;  make soak  the 20 min soak run
+#   make fuzz   hostile input on every input topic for 10 min simulated (test/test_fuzz.py)
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 PYTHON ?= python3
@@ -12,7 +13,7 @@ PACKAGES := $(wildcard src/*/package.xml)
 SOURCES := $(shell find src config -type f \( -name '*.py' -o -name '*.xml' -o -name '*.cfg' -o -name '*.yaml' \) -not -path '*/__pycache__/*')
 BUILD_STAMP := install/.built
 
-.PHONY: setup build test unit-test system-test run bench bench-deps bench-tuning soak clean
+.PHONY: setup build test unit-test system-test run bench bench-deps bench-tuning soak fuzz clean
 
 setup: $(BUILD_STAMP)
 
@@ -80,6 +81,12 @@ soak: $(BUILD_STAMP)
 bench-tuning: $(BUILD_STAMP)
 	@mkdir -p bench/results
 	$(ENV) python bench/bench_tuning.py --full-only --json bench/results/tuning_full.json
+
+# Hostile input on every input topic for QUAD_FUZZ_DURATION_S of simulated flight
+# (default 600 s, about 15 min of wall time here): test/test_fuzz.py's oracle, a
+# fuzzed lockstep run's odometry equal to a clean one's. QUAD_FUZZ_SEED picks the seed.
+fuzz: $(BUILD_STAMP)
+	$(ENV) QUAD_FUZZ_DURATION_S=$${QUAD_FUZZ_DURATION_S:-600} python -m pytest -q -s -p no:cacheprovider test/test_fuzz.py
 
 clean:
 	rm -rf build install log $(BENCH_SITE)

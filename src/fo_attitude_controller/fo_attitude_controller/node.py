@@ -40,6 +40,7 @@ in one log line; it follows the setpoints again when a valid one arrives.
 
 from __future__ import annotations
 
+import math
 import sys
 
 from geometry_msgs.msg import InertiaStamped, QuaternionStamped, Vector3Stamped, WrenchStamped
@@ -48,7 +49,7 @@ from quad_common import topics
 from quad_common.conversions import (InvalidMessage, mass_estimate_from_msg,
                                      quaternion_from_msg, stamp_to_ns,
                                      thrust_setpoint_from_msg, wrench_command_msg)
-from quad_common.lockstep import InputRule, out_of_order
+from quad_common.lockstep import InputRule, duplicate_stamp, out_of_order
 from quad_common.node_base import TickedNode, run_node
 from quad_common.params import declare_specs, reject_unknown_overrides
 from quad_common.qos import STREAM_QOS
@@ -76,6 +77,7 @@ class AttitudeControllerNode(TickedNode):
         self.hover_mass_source = 'nominal_mass_kg'
         self.max_thrust_n = self.vehicle.max_thrust_n
         self._failsafe_active = False
+        self._last_good = None      # the newest stage output with a finite wrench
         self._newest_mass_ns = -1
 
         every = self.schedule.position_every_ticks
@@ -119,6 +121,9 @@ class AttitudeControllerNode(TickedNode):
             self.reject(topics.MASS_ESTIMATE, out_of_order(
                 stamp_ns, f'the newest valid estimate, {self._newest_mass_ns * 1e-9:.6f} s'))
             return
+        if stamp_ns == self._newest_mass_ns:
+            self.reject(topics.MASS_ESTIMATE, duplicate_stamp(stamp_ns))
+            return
         self._newest_mass_ns = stamp_ns
         self.hover_mass_kg = mass_kg
         self.hover_mass_source = 'm_hat'
@@ -129,7 +134,14 @@ class AttitudeControllerNode(TickedNode):
         odom, attitude, thrust = inputs
         if odom is None:
             return   # realtime, before the first odometry
-        out = self.stage.step(stamp_ns, odom, attitude, thrust)
+        out = self.guarded_step(f'{self.controller_kind} attitude controller',
+                                lambda: self.stage.step(stamp_ns, odom, attitude, thrust),
+                                lambda out: all(math.isfinite(u) for u in out.wrench))
+        if out is None:
+            if self._last_good is None:
+                return      # nothing good to hold yet: the simulator's failsafe takes over
+            out = self._last_good
+        self._last_good = out
         if out.failsafe != self._failsafe_active:
             self._failsafe_active = out.failsafe
             if out.failsafe:

@@ -141,7 +141,7 @@ def test_lockstep_watchdog_commands_level_at_the_hover_thrust_of_the_mass_estima
     """No valid setpoint for setpoint_timeout_s: level attitude and m_hat g, not the last thrust."""
     node = start_node(lease, 'fo_attitude_controller', 'attitude_controller_node', tmp_path,
                       params={'controller': controller, 'setpoint_timeout_s': 0.02,
-                              'nominal_mass_kg': 14.0})
+                              'nominal_mass_kg': 14.0, 'deadline_timeout_s': 0.05})
     last_setpoint_tick, ticks, thrust_n = 5, 40, 230.0
     try:
         assert harness.wait_matched(), node.log()
@@ -160,7 +160,9 @@ def test_lockstep_watchdog_commands_level_at_the_hover_thrust_of_the_mass_estima
                 if k <= last_setpoint_tick:
                     q = euler_to_quaternion(0.1, 0.0, 0.0)
                 else:
-                    q = (0.0, 0.0, 0.0, 0.0)     # refused: the setpoints go stale
+                    # Refused, and answering nothing: each of these ticks waits for a
+                    # valid setpoint until its deadline, then the setpoints go stale.
+                    q = (0.0, 0.0, 0.0, 0.0)
                 harness.pub_att.publish(quaternion_msg(stamp, topics.WORLD_FRAME, q))
                 harness.pub_thrust.publish(vector3_msg(stamp, topics.BODY_FRAME,
                                                        (0.0, 0.0, thrust_n)))
@@ -187,7 +189,7 @@ def test_lockstep_watchdog_commands_level_at_the_hover_thrust_of_the_mass_estima
     bad_attitudes = sum(1 for k in range(last_setpoint_tick + 1, ticks)
                         if k % SCHEDULE.position_every_ticks == 0)
     assert summary['rejected_messages'] == bad_attitudes + (3 if estimate_kg else 0)
-    assert summary['missed_deadlines'] == 0
+    assert summary['missed_deadlines'] == bad_attitudes
 
 
 def test_bad_gain_file_fails_at_start(lease, tmp_path):

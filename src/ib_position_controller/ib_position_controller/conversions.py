@@ -71,10 +71,14 @@ def trajectory_from_msg(msg: MultiDOFJointTrajectory) -> tuple:
     transforms[0].rotation (x, y, z, w), velocities[0].linear,
     accelerations[0].linear)``, the feed-forward zero when its list is empty,
     as :meth:`~ib_position_controller.stage.PositionStage.queue_trajectory`
-    takes them. Checked here: the frame, that every point has a transform,
-    and that no ``time_from_start`` is negative.
+    takes them. Checked here: the frame, the joint names (the one joint is
+    the vehicle, ``base_link``; empty is taken as that), that every point has
+    a transform, and that no ``time_from_start`` is negative.
     """
     require_frame('header.frame_id', msg.header.frame_id, (WORLD_FRAME,))
+    if list(msg.joint_names) not in ([], [BODY_FRAME]):
+        raise InvalidMessage(f'joint_names is {list(msg.joint_names)} (expected '
+                             f'[{BODY_FRAME!r}], or empty: the one joint is the vehicle)')
     points = []
     for i, point in enumerate(msg.points):
         if not point.transforms:

@@ -71,6 +71,7 @@ logs and publishes.
 
 from __future__ import annotations
 
+import math
 import sys
 
 from geometry_msgs.msg import (InertiaStamped, PoseStamped, QuaternionStamped,
@@ -109,6 +110,7 @@ class PositionControllerNode(TickedNode):
                                           source=f'node {self.get_name()}')
         self.uses_estimate = self.stage.uses_estimate
         self.counters.update({'setpoints_applied': 0, 'late_setpoints': 0})
+        self._last_good = None      # the newest PositionStep with finite outputs
 
         rules = [InputRule('odom')]
         if self.uses_estimate:
@@ -177,7 +179,14 @@ class PositionControllerNode(TickedNode):
         if odometry is None:
             return   # realtime, before the first odometry
         mass_kg = inputs[1] if self.uses_estimate else None
-        out = self.stage.step(stamp_ns, odometry, mass_kg)
+        out = self.guarded_step(f'{self.controller_kind} position controller',
+                                lambda: self.stage.step(stamp_ns, odometry, mass_kg),
+                                _finite_command)
+        if out is None:
+            if self._last_good is None:
+                return      # nothing good to hold yet: the attitude failsafe takes over
+            out = self._last_good._replace(rejections=(), warnings=())
+        self._last_good = out
         command = out.command
         # The attitude controller waits for these two: publish them first.
         self.pub_attitude.publish(attitude_setpoint_msg(stamp_ns,
@@ -193,6 +202,14 @@ class PositionControllerNode(TickedNode):
         for text in out.warnings:
             self.get_logger().warning(text)
         self.counters['setpoints_applied'] = self.stage.setpoints_applied
+
+
+def _finite_command(out) -> bool:
+    command = out.command
+    values = (*command.attitude_setpoint_rpy_rad, command.thrust_n,
+              *command.disturbance_estimate_n, *command.tracking_errors_m,
+              *(command.altitude_terms or ()))
+    return all(math.isfinite(v) for v in values)
 
 
 def main(args=None) -> int:

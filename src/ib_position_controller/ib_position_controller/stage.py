@@ -30,6 +30,7 @@ from typing import Any, Mapping, NamedTuple, Optional, Sequence
 
 from quad_common.config import ConfigError, VehicleParams
 from quad_common.lockstep import EventQueue, OutOfOrderEvent
+from quad_common.limits import MAX_ACCELERATION_M_S2, MAX_SPEED_M_S
 from quad_common.param_spec import ParamSpec
 from quad_common.rotations import (NotUnitQuaternion, quaternion_to_euler,
                                    rotate_body_to_world, unit_quaternion)
@@ -206,6 +207,14 @@ def _finite(field: str, values: Sequence[float], size: int) -> tuple[float, ...]
     return values
 
 
+def _plausible_norm(field: str, values: tuple, limit: float, unit: str) -> None:
+    """InvalidSetpoint naming ``field`` if the norm of ``values`` exceeds ``limit``."""
+    norm = math.sqrt(sum(v * v for v in values))
+    if norm > limit:
+        raise InvalidSetpoint(f'{field} has norm {norm:g} {unit} (beyond the plausible '
+                              f'{limit:g} {unit}, quad_common.limits)')
+
+
 def yaw_from_quaternion(field: str, quaternion_xyzw) -> float:
     """ZYX yaw (rad) of a setpoint orientation (x, y, z, w) as it is in the message.
 
@@ -321,9 +330,12 @@ def decode_trajectory(stamp_ns: int, points, reference: ReferenceGenerator) -> T
         field = f'points[{i}].transforms[0].translation'
         position = _inside_box(field, _finite(field, position_m, 3), reference)
         yaw_rad = yaw_from_quaternion(f'points[{i}].transforms[0].rotation', quaternion_raw)
-        decoded.append(TrajectoryPoint(
-            time_s, position, _finite(f'points[{i}].velocities[0].linear', velocity, 3),
-            _finite(f'points[{i}].accelerations[0].linear', acceleration, 3), yaw_rad))
+        velocity = _finite(f'points[{i}].velocities[0].linear', velocity, 3)
+        _plausible_norm(f'points[{i}].velocities[0].linear', velocity, MAX_SPEED_M_S, 'm/s')
+        acceleration = _finite(f'points[{i}].accelerations[0].linear', acceleration, 3)
+        _plausible_norm(f'points[{i}].accelerations[0].linear', acceleration,
+                        MAX_ACCELERATION_M_S2, 'm/s^2')
+        decoded.append(TrajectoryPoint(time_s, position, velocity, acceleration, yaw_rad))
     return TrajectorySetpoint(stamp_ns, tuple(decoded))
 
 

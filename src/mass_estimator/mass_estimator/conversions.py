@@ -14,28 +14,36 @@ from __future__ import annotations
 from geometry_msgs.msg import InertiaStamped, Vector3Stamped, WrenchStamped
 
 from quad_common.conversions import (InvalidMessage, inertia_msg, require_finite,
-                                     require_frame, stamp_to_ns, vector3_from_msg,
-                                     vector3_msg, wrench_command_from_msg)
+                                     require_frame, require_within, stamp_to_ns,
+                                     vector3_from_msg, vector3_msg, wrench_command_from_msg)
+from quad_common.limits import MAX_ABS_ALTITUDE_TERM, InputLimits
 from quad_common.topics import BODY_FRAME, WORLD_FRAME
 
 from mass_estimator.config import MassEstimate
 from mass_estimator.stage import AltitudeTermsSample
 
 
-def altitude_terms_from_msg(msg: Vector3Stamped) -> AltitudeTermsSample:
-    """Validated (z8, B_z, z7) of the position controller (x, y, z of the vector)."""
-    z8, bracket, z7 = vector3_from_msg(msg, (WORLD_FRAME,))
+def altitude_terms_from_msg(msg: Vector3Stamped,
+                            max_abs_term: float = MAX_ABS_ALTITUDE_TERM) -> AltitudeTermsSample:
+    """Validated (z8, B_z, z7) of the position controller (x, y, z of the vector).
+
+    Each must be finite and within +-``max_abs_term`` (m/s, m/s^2, m): the
+    overflow guard of :data:`quad_common.limits.MAX_ABS_ALTITUDE_TERM`.
+    """
+    terms = vector3_from_msg(msg, (WORLD_FRAME,))
+    require_within('vector', terms, max_abs_term, '(z8 m/s, B_z m/s^2, z7 m)')
+    z8, bracket, z7 = terms
     return AltitudeTermsSample(stamp_to_ns(msg.header.stamp), z8, bracket, z7)
 
 
 def wrench_command_with_stamp_from_msg(msg: WrenchStamped,
-                                       max_thrust_n: float = float('inf')) -> tuple:
+                                       limits: InputLimits | None = None) -> tuple:
     """(stamp_ns, (U1 N, U2, U3, U4 N m)) of a validated ``/quad/wrench_cmd``.
 
-    Force (0, 0, U1) in ``base_link`` with U1 in [0, ``max_thrust_n``] (see
-    ``quad_common.conversions.wrench_command_from_msg``).
+    Force (0, 0, U1) in ``base_link``, U1 and the torques within ``limits``
+    (see ``quad_common.conversions.wrench_command_from_msg``).
     """
-    return stamp_to_ns(msg.header.stamp), wrench_command_from_msg(msg, max_thrust_n)
+    return stamp_to_ns(msg.header.stamp), wrench_command_from_msg(msg, limits)
 
 
 def mass_estimate_msg(time_ns: int, estimate: MassEstimate) -> InertiaStamped:

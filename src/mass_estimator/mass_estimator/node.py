@@ -78,6 +78,7 @@ publishes.
 
 from __future__ import annotations
 
+import math
 import sys
 
 from geometry_msgs.msg import InertiaStamped, Vector3Stamped, WrenchStamped
@@ -88,6 +89,7 @@ from quad_common.node_base import TickedNode, run_node
 from quad_common.params import declare_specs, reject_unknown_overrides
 from quad_common.qos import STREAM_QOS
 
+from mass_estimator.config import MassEstimate
 from mass_estimator.conversions import (altitude_terms_from_msg, mass_estimate_msg,
                                         status_msg, wrench_command_with_stamp_from_msg)
 from mass_estimator.stage import (NODE_NAME, PARAMETERS, StampedWindow,
@@ -144,7 +146,7 @@ class MassEstimatorNode(TickedNode):
             self._odometry.add(stamp_ns, odometry)
 
     def _parse_wrench(self, msg: WrenchStamped):
-        return wrench_command_with_stamp_from_msg(msg, self.vehicle.max_thrust_n)[1]
+        return wrench_command_with_stamp_from_msg(msg, self.limits)[1]
 
     def _keep_wrench(self, stamp_ns: int, wrench) -> None:
         # Only commands the input path accepted (valid, in time order) reach the filter.
@@ -163,9 +165,13 @@ class MassEstimatorNode(TickedNode):
             return   # realtime, before the first odometry
         if self.method == 'kalman':
             self._hand_over_wrenches(stamp_ns)
-            estimate = self.stage.step(stamp_ns, odometry, None)
-        else:
-            estimate = self.stage.step(stamp_ns, odometry, second)
+            second = None
+        estimate = self.guarded_step(f'{self.method} estimator',
+                                     lambda: self.stage.step(stamp_ns, odometry, second),
+                                     _finite_estimate)
+        if estimate is None:
+            # The core refused the step (its state unchanged): hold m_hat, flagged invalid.
+            estimate = MassEstimate(self.stage.mass_kg, False, math.nan, 0.0)
         self.pub_mass.publish(mass_estimate_msg(stamp_ns, estimate))
         self.pub_status.publish(status_msg(stamp_ns, estimate))
         if self.stage.last_stale_age_s is not None:
@@ -173,6 +179,11 @@ class MassEstimatorNode(TickedNode):
             self.throttled.warn('stale_terms', (
                 f'altitude terms are {self.stage.last_stale_age_s:.3f} s old (limit '
                 f'{self.terms_max_age_s:g} s): m_hat follows the known rate only'))
+
+
+def _finite_estimate(estimate: MassEstimate) -> bool:
+    # std_kg is NaN by design for the Lyapunov law.
+    return math.isfinite(estimate.mass_kg) and math.isfinite(estimate.rate_kg_s)
 
 
 def main(args=None) -> int:

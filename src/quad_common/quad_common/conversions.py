@@ -20,6 +20,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from quad_common.cdr import CdrError, decode_odometry, encode_odometry
+from quad_common.limits import InputLimits
 from quad_common.rotations import NotUnitQuaternion, unit_quaternion
 from quad_common.topics import BODY_FRAME, ROTOR_JOINT_NAMES, WORLD_FRAME
 
@@ -66,6 +67,23 @@ def require_frame(field: str, frame_id: str, expected: Sequence[str]) -> None:
         raise InvalidMessage(f'{field} is {frame_id!r} (expected {" or ".join(expected)})')
 
 
+def require_within(field: str, values: Sequence[float], limit: float, unit: str) -> None:
+    """Raise InvalidMessage unless every |value| is at most ``limit`` (plausibility)."""
+    for i, v in enumerate(values):
+        if not abs(v) <= limit:
+            suffix = f'[{i}]' if len(values) > 1 else ''
+            raise InvalidMessage(f'{field}{suffix} is {v:g} {unit} (beyond the plausible '
+                                 f'+-{limit:g} {unit})')
+
+
+def require_norm_within(field: str, values: Sequence[float], limit: float, unit: str) -> None:
+    """Raise InvalidMessage unless the Euclidean norm of ``values`` is at most ``limit``."""
+    norm = math.sqrt(sum(v * v for v in values))
+    if not norm <= limit:
+        raise InvalidMessage(f'{field} has norm {norm:g} {unit} (beyond the plausible '
+                             f'{limit:g} {unit})')
+
+
 def _xyz(v) -> tuple[float, float, float]:
     return (v.x, v.y, v.z)
 
@@ -99,7 +117,7 @@ def odometry_msg(time_ns: int, position_m, quaternion_xyzw, velocity_body_m_s,
 
 
 def _validated_odometry(frame_id: str, child_frame_id: str, position, quaternion, velocity,
-                        rates):
+                        rates, limits: InputLimits | None):
     require_frame('header.frame_id', frame_id, (WORLD_FRAME,))
     require_frame('child_frame_id', child_frame_id, (BODY_FRAME,))
     position = require_finite('pose.pose.position', position)
@@ -109,17 +127,26 @@ def _validated_odometry(frame_id: str, child_frame_id: str, position, quaternion
         raise InvalidMessage(str(exc)) from exc
     velocity = require_finite('twist.twist.linear', velocity)
     rates = require_finite('twist.twist.angular', rates)
+    if limits is not None:
+        require_within('pose.pose.position', position, limits.max_abs_position_m, 'm')
+        require_norm_within('twist.twist.linear', velocity, limits.max_speed_m_s, 'm/s')
+        require_within('twist.twist.angular', rates, limits.max_body_rate_rad_s, 'rad/s')
     return position, quaternion, velocity, rates
 
 
-def odometry_from_msg(msg: Odometry):
+def odometry_from_msg(msg: Odometry, limits: InputLimits | None = None):
     """Validated (position_m, quaternion_xyzw, velocity_body_m_s, body_rates_rad_s).
 
-    Position is in ``world``; velocity and body rates in ``base_link``.
+    Position is in ``world``; velocity and body rates in ``base_link``. With
+    ``limits`` (what a node passes), a state no flight can have (position,
+    speed or body rate beyond :class:`~quad_common.limits.InputLimits`) is
+    refused too; without, only finiteness, frames and the unit quaternion
+    are checked (reading a recorded bag, whatever it holds).
     """
     return _validated_odometry(msg.header.frame_id, msg.child_frame_id,
                                _xyz(msg.pose.pose.position), _xyzw(msg.pose.pose.orientation),
-                               _xyz(msg.twist.twist.linear), _xyz(msg.twist.twist.angular))
+                               _xyz(msg.twist.twist.linear), _xyz(msg.twist.twist.angular),
+                               limits)
 
 
 def odometry_bytes(time_ns: int, position_m, quaternion_xyzw, velocity_body_m_s,
@@ -129,7 +156,7 @@ def odometry_bytes(time_ns: int, position_m, quaternion_xyzw, velocity_body_m_s,
                            velocity_body_m_s, body_rates_rad_s)
 
 
-def odometry_from_bytes(data: bytes):
+def odometry_from_bytes(data: bytes, limits: InputLimits | None = None):
     """(stamp_ns, validated odometry tuple) from serialized ``/quad/odom`` bytes.
 
     The same checks and the same numbers as :func:`odometry_from_msg`.
@@ -140,7 +167,7 @@ def odometry_from_bytes(data: bytes):
     except CdrError as exc:
         raise InvalidMessage(str(exc)) from exc
     return stamp_ns, _validated_odometry(frame_id, child, position, quaternion, velocity,
-                                         rates)
+                                         rates, limits)
 
 
 # -- wrench ----------------------------------------------------------------
@@ -160,16 +187,20 @@ def wrench_command_msg(time_ns: int, u) -> WrenchStamped:
     return wrench_msg(time_ns, BODY_FRAME, (0.0, 0.0, u[0]), (u[1], u[2], u[3]))
 
 
-def wrench_command_from_msg(msg: WrenchStamped,
-                            max_thrust_n: float = math.inf) -> tuple[float, float, float, float]:
+def wrench_command_from_msg(msg: WrenchStamped, limits: InputLimits | None = None
+                            ) -> tuple[float, float, float, float]:
     """Validated (U1 N, U2, U3, U4 N m) from a ``/quad/wrench_cmd`` message.
 
     The contract's force is (0, 0, U1) in ``base_link``: lateral force
     components cannot be produced by rotors and are refused, and so is a
-    collective thrust outside [0, ``max_thrust_n``] (N; the vehicle's
-    4 b Omega_max^2). Torques are not limited here: the mixer saturates them
-    (counted by the simulator as saturated ticks).
+    collective thrust outside [0, ``limits.max_thrust_n``] (N; the vehicle's
+    4 b Omega_max^2) or a torque beyond what the rotors can produce
+    (``limits.max_torque_n_m``). Within those, the mixer saturates per rotor
+    (counted by the simulator as saturated ticks). Without ``limits`` only
+    U1 >= 0 is required of the numbers (reading a bag).
     """
+    max_thrust_n = math.inf if limits is None else limits.max_thrust_n
+    max_torque_n_m = (math.inf,) * 3 if limits is None else limits.max_torque_n_m
     require_frame('header.frame_id', msg.header.frame_id, (BODY_FRAME,))
     fx, fy, fz = require_finite('wrench.force', _xyz(msg.wrench.force))
     torque = require_finite('wrench.torque', _xyz(msg.wrench.torque))
@@ -179,6 +210,10 @@ def wrench_command_from_msg(msg: WrenchStamped,
     if not 0.0 <= fz <= max_thrust_n:
         raise InvalidMessage(f'wrench.force.z is {fz} N (collective thrust must be in '
                              f'[0, {max_thrust_n:.1f}])')
+    for axis, value, limit in zip('xyz', torque, max_torque_n_m):
+        if not abs(value) <= limit:
+            raise InvalidMessage(f'wrench.torque.{axis} is {value:g} N m (the rotors produce '
+                                 f'at most +-{limit:.3g})')
     return (fz,) + torque
 
 

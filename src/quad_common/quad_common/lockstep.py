@@ -63,11 +63,21 @@ class Arrival(enum.Enum):
     LATE = 'late'
     #: Older than the input's newest valid message and the newest released tick: refused.
     OUT_OF_ORDER = 'out_of_order'
+    #: A valid message for a stamp that already has one: the first stays, this is refused.
+    DUPLICATE = 'duplicate'
+    #: A message the caller refused (``None``): not buffered, answers nothing.
+    REFUSED = 'refused'
 
 
 def out_of_order(stamp_ns: int, newer: str) -> str:
     """The refusal text of a message stamped before ``newer`` (what was newer, and when)."""
     return f'header.stamp is {stamp_ns * 1e-9:.6f} s: older than {newer} (out of time order)'
+
+
+def duplicate_stamp(stamp_ns: int) -> str:
+    """The refusal text of a second valid message for a stamp (the first one stays)."""
+    return (f'header.stamp is {stamp_ns * 1e-9:.6f} s: a valid message with this stamp '
+            'was taken already (the first per stamp wins)')
 
 
 class OutOfOrderEvent(ValueError):
@@ -149,10 +159,9 @@ class _Buffer:
     messages: list[Any] = field(default_factory=list)
 
     def insert(self, stamp_ns: int, message: Any) -> bool:
-        """Insert by stamp; a repeated stamp replaces (returns False)."""
+        """Insert by stamp; a repeated stamp keeps the first (returns False)."""
         i = bisect.bisect_left(self.stamps, stamp_ns)
         if i < len(self.stamps) and self.stamps[i] == stamp_ns:
-            self.messages[i] = message
             return False
         self.stamps.insert(i, stamp_ns)
         self.messages.insert(i, message)
@@ -227,37 +236,44 @@ class TickGate:
     def offer(self, name: str, stamp_ns: int, message: Any, wall_s: float) -> Arrival:
         """Buffer one input message stamped ``stamp_ns``; say how it was taken.
 
-        ``message`` None stands for a message the caller refused (invalid):
-        it still marks its stamp as answered, so that the tick goes on with
-        the last valid value instead of waiting for a deadline; it is
-        neither late nor out of order (it was refused already).
+        Who sent a message is not known here (rclpy's message info names no
+        publisher), so the rules keep a foreign publisher on the topic from
+        deciding what a tick computes:
 
-        A valid message stamped before both the newest valid message of its
-        input and the newest released tick is refused: not buffered, counted
-        in :attr:`out_of_order_inputs`, :attr:`Arrival.OUT_OF_ORDER`. A message for a
-        tick that was already released (after a missed deadline) is counted
-        in :attr:`late_inputs` and kept only as the newest value
-        (:attr:`Arrival.LATE`). A second message with the same stamp replaces
-        the first and is counted in :attr:`duplicate_inputs`.
+        - ``message`` None stands for a message the caller refused
+          (invalid): it answers nothing, not even its own stamp, and opens
+          no tick (:attr:`Arrival.REFUSED`). A producer that sends only
+          invalid messages therefore costs its consumer a missed deadline.
+        - The first valid message per stamp wins: a second one is refused,
+          counted in :attr:`duplicate_inputs` (:attr:`Arrival.DUPLICATE`).
+        - A valid message stamped before both the newest valid message of
+          its input and the newest released tick is refused: not buffered,
+          counted in :attr:`out_of_order_inputs` (:attr:`Arrival.OUT_OF_ORDER`).
+        - A message for a tick that was already released (after a missed
+          deadline) is counted in :attr:`late_inputs` and kept only as the
+          newest value (:attr:`Arrival.LATE`).
         """
+        if message is None:
+            return Arrival.REFUSED
         i = self._index[name]
         rule = self.rules[i]
         arrival = Arrival.ON_TIME
-        if message is not None:
-            released_ns = (self.schedule.tick_time_ns(self._last_released)
-                           if self._last_released >= 0 else -1)
-            if stamp_ns < self._newest_valid_ns[i] and stamp_ns < released_ns:
-                self.out_of_order_inputs += 1
-                return Arrival.OUT_OF_ORDER
-            self._newest_valid_ns[i] = max(self._newest_valid_ns[i], stamp_ns)
-        if self._last_released >= 0 and message is not None:
+        released_ns = (self.schedule.tick_time_ns(self._last_released)
+                       if self._last_released >= 0 else -1)
+        if stamp_ns < self._newest_valid_ns[i] and stamp_ns < released_ns:
+            self.out_of_order_inputs += 1
+            return Arrival.OUT_OF_ORDER
+        if self._buffers[i].has(stamp_ns) or stamp_ns == self._newest_valid_ns[i]:
+            self.duplicate_inputs += 1
+            return Arrival.DUPLICATE
+        self._newest_valid_ns[i] = max(self._newest_valid_ns[i], stamp_ns)
+        if self._last_released >= 0:
             # Late: the stamp a released tick waited for, arriving after the release.
             needed = rule.needed_tick(self._last_released)
             if needed is not None and stamp_ns <= self.schedule.tick_time_ns(needed):
                 self.late_inputs += 1
                 arrival = Arrival.LATE
-        if not self._buffers[i].insert(stamp_ns, message):
-            self.duplicate_inputs += 1
+        self._buffers[i].insert(stamp_ns, message)
         if name == self.trigger:
             self.open_through(stamp_ns, wall_s)
         return arrival

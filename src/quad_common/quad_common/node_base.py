@@ -13,17 +13,26 @@ Subclasses declare parameters, call :meth:`start_schedule` with their input
 rules, register inputs with :meth:`add_input`, create the publishers of their
 lockstep outputs with :meth:`create_output`, and implement :meth:`on_tick`.
 In lockstep a node publishes its start-up readiness flag once its own links
-are matched (:mod:`quad_common.readiness`). Invalid messages are refused with one rate-limited log line
-naming the topic, field and value; the computation then uses the last valid
-value of that input, so a bad message never stalls lockstep.
+are matched (:mod:`quad_common.readiness`). Invalid messages are refused
+with one rate-limited log line naming the topic, field and value, and
+never reach the computation, which uses the last valid value of each input.
 
-Out of time order (issue 7): a valid input stamped before the newest valid
-message of its input and (lockstep) the newest tick computed is refused
-like an invalid one (``header.stamp`` and its value in the log line, counted
-in ``rejected_messages``); one that arrives after a missed deadline released
-its tick is kept as the newest value, counted in ``late_inputs`` and logged.
-A zero stamp on a stream input is a stamp like any other (a stream has no
-"next tick"), so after tick 0 it is out of order.
+Invalid means beyond :class:`~quad_common.limits.InputLimits` too (a
+position of 1e300 m is finite but no state of this vehicle).
+
+Anyone may publish on a stream topic, and a message does not say who sent
+it, so three rules keep a foreign publisher from deciding what a tick
+computes (:meth:`~quad_common.lockstep.TickGate.offer`): a refused message
+answers nothing (in lockstep the tick still waits for a valid one, or for
+its deadline); the first valid message per stamp wins and a later one with
+the same stamp is refused (``header.stamp`` and "the first per stamp wins"
+in the log line); and a valid input stamped before the newest valid
+message of its input and (lockstep) the newest tick computed is refused as
+out of time order. Each refusal is counted in ``rejected_messages``. A
+message that arrives after a missed deadline released its tick is kept as
+the newest value, counted in ``late_inputs`` and logged. A zero stamp on a
+stream input is a stamp like any other (a stream has no "next tick"), so
+after tick 0 it is out of order.
 """
 
 from __future__ import annotations
@@ -49,7 +58,8 @@ from quad_common.config import ConfigError, load_schedule, load_vehicle
 from quad_common import scheduling, topics
 from quad_common.cdr import CdrError, stamp_ns_of
 from quad_common.conversions import InvalidMessage, odometry_from_bytes, stamp_to_ns
-from quad_common.lockstep import Arrival, InputRule, TickGate, out_of_order
+from quad_common.limits import InputLimits
+from quad_common.lockstep import Arrival, InputRule, TickGate, duplicate_stamp, out_of_order
 from quad_common.params import declare
 from quad_common.qos import LATCHED_QOS, STREAM_QOS
 from quad_common.readiness import READY_TOPIC, LinkCheck, parse_subscriber_counts
@@ -106,10 +116,13 @@ class TickedNode(Node):
             'before this node reports ready on ~/ready'), 'start_barrier.subscribers')
         self.vehicle = load_vehicle(f'{config_dir}/vehicle.yaml' if config_dir else None)
         self.schedule = load_schedule(f'{config_dir}/schedule.yaml' if config_dir else None)
+        #: What this node's inputs must stay within (quad_common.limits).
+        self.limits = InputLimits.for_vehicle(self.vehicle)
         if self.mode == 'lockstep':
             self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
         self.throttled = ThrottledLog(self.get_logger())
-        self.counters = {'ticks': 0, 'missed_deadlines': 0, 'rejected_messages': 0}
+        self.counters = {'ticks': 0, 'missed_deadlines': 0, 'rejected_messages': 0,
+                         'core_faults': 0}
         self._gate: Optional[TickGate] = None
         self._last_valid: list[Any] = []
         self._newest_valid_ns: list[int] = []     # realtime: per input, for the order check
@@ -193,7 +206,7 @@ class TickedNode(Node):
                 except CdrError:
                     pass            # decoded (and refused) below
             try:
-                stamp_ns, value = odometry_from_bytes(data)
+                stamp_ns, value = odometry_from_bytes(data, self.limits)
             except InvalidMessage as exc:
                 self.reject(topics.ODOM, str(exc))
                 try:
@@ -223,11 +236,12 @@ class TickedNode(Node):
     def _offer(self, name: str, stamp_ns: int, value) -> None:
         topic = self._input_subscriptions[name][0]
         if self.lockstep:
-            # A refused message (value None) still marks its tick as answered, so
-            # that the computation goes on with the last valid value, not stalls.
+            # A refused message (value None) answers nothing: see TickGate.offer.
             arrival = self._gate.offer(name, stamp_ns, value, time.monotonic())
             if arrival is Arrival.OUT_OF_ORDER:
                 self._reject_out_of_order(topic, stamp_ns, self._gate.last_released_tick)
+            elif arrival is Arrival.DUPLICATE:
+                self.reject(topic, duplicate_stamp(stamp_ns))
             elif value is not None and name in self._on_accepted:
                 self._on_accepted[name](stamp_ns, value)
             if arrival is Arrival.LATE:
@@ -240,6 +254,9 @@ class TickedNode(Node):
             i = self._input_index[name]
             if stamp_ns < self._newest_valid_ns[i]:
                 self._reject_out_of_order(topic, stamp_ns, None, self._newest_valid_ns[i])
+                return
+            if stamp_ns == self._newest_valid_ns[i]:
+                self.reject(topic, duplicate_stamp(stamp_ns))
                 return
             self._newest_valid_ns[i] = stamp_ns
             self._last_valid[i] = value
@@ -307,6 +324,30 @@ class TickedNode(Node):
         now_ns = self.get_clock().now().nanoseconds
         self.counters['ticks'] += 1
         self.on_tick(None, now_ns, tuple(self._last_valid))
+
+    # -- guarded core calls ----------------------------------------------
+    def guarded_step(self, what: str, step: Callable[[], Any],
+                     outputs_finite: Callable[[Any], bool]) -> Optional[Any]:
+        """Run one core step; None (counted, logged) if it failed, never an exception.
+
+        A core refuses a non-finite input with a ``ValueError`` (leaving its
+        state as it was) and ought never to produce a non-finite output; if
+        either happens here, the node must not die of it, nor publish it:
+        the caller holds its last good output instead (PX4's
+        ``PositionControl::update()`` returns validity for the same reason).
+        Counted in ``core_faults``, one log line per period.
+        """
+        try:
+            out = step()
+        except ValueError as exc:      # the cores' refusal of a non-finite value
+            problem = str(exc)
+        else:
+            if outputs_finite(out):
+                return out
+            problem = f'non-finite output {out!r}'
+        self.counters['core_faults'] = self.counters.get('core_faults', 0) + 1
+        self.throttled.warn(f'core:{what}', f'{what}: {problem}; holding the last good output')
+        return None
 
     # -- subclass interface ----------------------------------------------
     def on_tick(self, tick: Optional[int], stamp_ns: int, inputs: tuple) -> None:

@@ -11,6 +11,7 @@ from geometry_msgs.msg import InertiaStamped, Vector3Stamped
 
 from quad_common import topics
 from quad_common.config import load_vehicle
+from quad_common.limits import InputLimits
 from quad_common.conversions import (InvalidMessage, force_from_msg, mass_estimate_from_msg,
                                      odometry_from_bytes, odometry_bytes, payload_drop_msg,
                                      payload_drop_from_msg, payload_flow_from_msg,
@@ -19,6 +20,7 @@ from quad_common.conversions import (InvalidMessage, force_from_msg, mass_estima
                                      wrench_command_msg, wrench_msg)
 
 VEHICLE = load_vehicle()
+LIMITS = InputLimits.for_vehicle(VEHICLE)
 MAX_THRUST_N = VEHICLE.max_thrust_n
 NAN, INF = math.nan, math.inf
 
@@ -31,9 +33,9 @@ def refused(parse, *args, match):
 # -- wrench command (simulator, Kalman estimator) ----------------------------
 def test_wrench_command_accepts_thrust_up_to_the_rotor_limit():
     assert wrench_command_from_msg(wrench_command_msg(0, (245.25, 0.1, -0.2, 0.01)),
-                                   MAX_THRUST_N) == (245.25, 0.1, -0.2, 0.01)
+                                   LIMITS) == (245.25, 0.1, -0.2, 0.01)
     assert wrench_command_from_msg(wrench_command_msg(0, (MAX_THRUST_N, 0, 0, 0)),
-                                   MAX_THRUST_N)[0] == MAX_THRUST_N
+                                   LIMITS)[0] == MAX_THRUST_N
 
 
 @pytest.mark.parametrize('u, match', [
@@ -41,9 +43,23 @@ def test_wrench_command_accepts_thrust_up_to_the_rotor_limit():
     ((100.0, INF, 0, 0), r'wrench.torque\[0\] is inf'),
     ((-1.0, 0, 0, 0), r'wrench.force.z is -1.0 N'),
     ((1e6, 0, 0, 0), r'wrench.force.z is 1000000.0 N \(collective thrust must be in \[0, 490'),
+    # l b Omega_max^2 = 28.44 N m about x and y, 2 d Omega_max^2 = 5.87 N m about z
+    ((100.0, 28.5, 0, 0), r'wrench.torque.x is 28.5 N m \(the rotors produce at most \+-28.4\)'),
+    ((100.0, 0, -1e300, 0), r'wrench.torque.y is -1e\+300 N m'),
+    ((100.0, 0, 0, 5.9), r'wrench.torque.z is 5.9 N m \(the rotors produce at most \+-5.87\)'),
 ])
-def test_wrench_command_refuses_non_finite_and_absurd_thrust(u, match):
-    refused(wrench_command_from_msg, wrench_command_msg(0, u), MAX_THRUST_N, match=match)
+def test_wrench_command_refuses_non_finite_and_absurd_thrust_and_torque(u, match):
+    refused(wrench_command_from_msg, wrench_command_msg(0, u), LIMITS, match=match)
+
+
+def test_wrench_command_torque_limits_are_what_the_rotors_produce():
+    omega2 = VEHICLE.rotor_speed_max_rad_s ** 2
+    assert LIMITS.max_roll_pitch_torque_n_m == pytest.approx(
+        VEHICLE.arm_length_m * VEHICLE.thrust_coeff_n_s2 * omega2)
+    assert LIMITS.max_yaw_torque_n_m == pytest.approx(
+        2 * VEHICLE.drag_torque_coeff_n_m_s2 * omega2)
+    edge = (100.0, *LIMITS.max_torque_n_m)
+    assert wrench_command_from_msg(wrench_command_msg(0, edge), LIMITS) == edge
 
 
 def test_wrench_command_refuses_wrong_frame_and_lateral_force():
@@ -94,6 +110,25 @@ def test_odometry_refusals_name_the_field():
             ('velocity_body_m_s', (0, NAN, 0), r'twist.twist.linear\[1\] is nan'),
             ('body_rates_rad_s', (0, 0, NAN), r'twist.twist.angular\[2\] is nan')]:
         refused(odometry_from_bytes, odometry_bytes(4, **{**good, field: value}), match=match)
+
+
+def test_odometry_beyond_what_the_vehicle_can_do_is_refused_with_its_limit():
+    # The crash an outside fuzzer found: finite values of 1e300 reached the controllers.
+    good = dict(position_m=(1, 2, 3), quaternion_xyzw=(0, 0, 0, 1), velocity_body_m_s=(0, 0, 0),
+                body_rates_rad_s=(0, 0, 0))
+    edge = dict(position_m=(-1000.0, 1000.0, 0.0), quaternion_xyzw=(0, 0, 0, 1),
+                velocity_body_m_s=(30.0, 40.0, 0.0), body_rates_rad_s=(34.9, -34.9, 0.0))
+    assert odometry_from_bytes(odometry_bytes(4, **edge), LIMITS)[1][0] == edge['position_m']
+    for field, value, match in [
+            ('position_m', (0, 0, 1e300), r'pose.pose.position\[2\] is 1e\+300 m \(beyond the '
+                                          r'plausible \+-1000 m\)'),
+            ('position_m', (-1000.5, 0, 0), r'pose.pose.position\[0\] is -1000.5 m'),
+            ('velocity_body_m_s', (30.0, 40.1, 0.0),
+             r'twist.twist.linear has norm 50.08 m/s \(beyond the plausible 50 m/s\)'),
+            ('body_rates_rad_s', (0, -35.0, 0), r'twist.twist.angular\[1\] is -35 rad/s')]:
+        data = odometry_bytes(4, **{**good, field: value})
+        refused(odometry_from_bytes, data, LIMITS, match=match)
+        odometry_from_bytes(data)       # without limits (a bag reader): finite is enough
 
 
 # -- mass estimate -------------------------------------------------------------

@@ -134,13 +134,37 @@ def test_gate_joining_mid_run_at_a_not_due_tick_waits_for_the_next_due_one():
     assert [(r.tick, r.inputs) for r in gate.poll(0.0)] == [(1005, ('odom1005',))]
 
 
-def test_duplicates_replace_and_are_counted():
+def test_the_first_valid_message_per_stamp_wins():
+    # A foreign publisher's copy stamped at the current tick must not displace the real one.
     gate = TickGate(SCHEDULE, 1, [InputRule('wrench')])
-    gate.offer('wrench', t(0), 'a', 0.0)
-    gate.offer('wrench', t(0), 'b', 0.0)
+    assert gate.offer('wrench', t(0), 'real', 0.0) is Arrival.ON_TIME
+    assert gate.offer('wrench', t(0), 'foreign', 0.0) is Arrival.DUPLICATE
     gate.open_tick(0, 0.0)
-    assert gate.poll(0.0)[0].inputs == ('b',)
+    assert gate.poll(0.0)[0].inputs == ('real',)
     assert gate.duplicate_inputs == 1
+    # Also once the tick is released, and for the newest stamp after pruning.
+    assert gate.offer('wrench', t(0), 'foreign', 0.0) is Arrival.DUPLICATE
+    assert gate.duplicate_inputs == 2
+
+
+def test_a_refused_message_answers_no_tick_and_opens_none():
+    gate = attitude_gate()
+    gate.offer('setpoint', t(0), 'sp0', 0.0)
+    # Invalid odometry (None) stamped at tick 0 and far ahead: no tick opens.
+    assert gate.offer('odom', t(0), None, 0.0) is Arrival.REFUSED
+    assert gate.offer('odom', t(10_000), None, 0.0) is Arrival.REFUSED
+    assert gate.pending_ticks == () and gate.poll(0.0) == []
+    gate.offer('odom', t(0), 'o0', 0.0)
+    assert gate.poll(0.0)[0].inputs == ('o0', 'sp0')
+    # An invalid setpoint at tick 5 does not release tick 5: it waits for a valid one.
+    for k in range(1, 6):
+        gate.offer('odom', t(k), f'o{k}', 0.0)
+    assert gate.offer('setpoint', t(5), None, 0.0) is Arrival.REFUSED
+    assert [r.tick for r in gate.poll(0.0)] == [1, 2, 3, 4]
+    assert gate.waiting_for() == ('setpoint',)
+    gate.offer('setpoint', t(5), 'sp5', 0.0)
+    assert gate.poll(0.0)[0].inputs == ('o5', 'sp5')
+    assert gate.missed_deadlines == 0
 
 
 def test_history_is_pruned():
@@ -192,8 +216,8 @@ def test_inputs_out_of_time_order_are_refused_late_ones_kept():
     assert gate.out_of_order_inputs == 1
     gate.offer('odom', t(6), 'o6', 0.0)
     assert gate.poll(0.0)[0].inputs == ('o6', 'sp5')
-    # A refused (None) message is never "out of order": it only answers its stamp.
-    assert gate.offer('odom', t(2), None, 0.0) is Arrival.ON_TIME
+    # A refused (None) message is never "out of order": it was refused already.
+    assert gate.offer('odom', t(2), None, 0.0) is Arrival.REFUSED
     assert gate.out_of_order_inputs == 1
 
 

@@ -30,11 +30,14 @@ Input validation (one rate-limited log line per topic and field naming the
 value; each refused message is counted in the summary's ``rejected_messages``)
 
 - ``/quad/wrench_cmd``: refused if a field is non-finite, the frame is not
-  ``base_link``, the force has x or y components, or U1 is outside
-  [0, max thrust]; the last valid command is held. Torques are not refused:
-  the mixer saturates them (``saturated_ticks``). In lockstep a command
-  stamped before the newest valid one and the newest tick integrated is
-  refused as out of time order.
+  ``base_link``, the force has x or y components, U1 is outside
+  [0, max thrust] or a torque is beyond what the rotors produce
+  (:class:`~quad_common.limits.InputLimits`); within those the mixer
+  saturates per rotor (``saturated_ticks``). A refused command answers no
+  tick (anyone can publish on the topic): the tick waits for a valid one or
+  its deadline. The first valid command per stamp wins, a second is
+  refused; in lockstep a command stamped before the newest valid one and
+  the newest tick integrated is refused as out of time order.
 - ``/quad/payload/drop``: refused if non-finite, not in ``base_link``,
   <= 0 kg or more than the vehicle's whole payload; at its tick, if more
   than the payload still on board (nothing is released).
@@ -51,7 +54,7 @@ value; each refused message is counted in the summary's ``rejected_messages``)
 
 Command-loss failsafe (:mod:`quad_sim.failsafe`): after
 ``failsafe.missed_ticks`` consecutive ticks without a valid wrench command
-(lockstep: a missed deadline or a refused command; a valid command that
+(lockstep: missed deadlines; a valid command that
 arrives late, after its tick, shows a slow but live controller and restarts
 the count; the last command is held until then) or ``failsafe.command_timeout_s`` of wall time without one
 (realtime), the node flies the onboard "land" behaviour instead: level
@@ -82,7 +85,9 @@ from quad_common.conversions import (InvalidMessage, clock_msg, force_from_msg,
                                      inertia_msg, odometry_bytes, payload_drop_from_msg,
                                      payload_flow_from_msg, rotor_speeds_msg, stamp_to_ns,
                                      wrench_command_from_msg, wrench_msg)
-from quad_common.lockstep import Arrival, InputRule, OutOfOrderEvent, TickGate, out_of_order
+from quad_common.limits import InputLimits
+from quad_common.lockstep import (Arrival, InputRule, OutOfOrderEvent, TickGate, duplicate_stamp,
+                                  out_of_order)
 from quad_common.node_base import (MODES, STEADY_CLOCK, ThrottledLog, declare_realtime_priority,
                                    run_node)
 from quad_common.params import declare, reject_unknown_overrides
@@ -178,6 +183,7 @@ class QuadSimNode(Node):
         self.barrier_ready_nodes = [n for n in self.barrier_ready_nodes if n]
 
         self.core = SimulatorCore(vehicle, self.schedule, payload_kg=payload_kg)
+        self.limits = InputLimits.for_vehicle(vehicle)
         self.gate = TickGate(self.schedule, 1, [InputRule('wrench')],
                              deadline_timeout_s=deadline_timeout_s or None)
         self.command: Optional[tuple] = None
@@ -261,29 +267,34 @@ class QuadSimNode(Node):
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         try:
-            command = wrench_command_from_msg(msg, self.core.vehicle.max_thrust_n)
+            command = wrench_command_from_msg(msg, self.limits)
         except InvalidMessage as exc:
+            # Answers no tick: anyone can publish here (see TickGate.offer).
             self._reject(topics.WRENCH_CMD, str(exc))
-            command = None   # still answers the tick: the last valid command is held
+            return
         stamp_ns = stamp_to_ns(msg.header.stamp)
         if self.mode == 'lockstep':
             arrival = self.gate.offer('wrench', stamp_ns, command, time.monotonic())
-            if arrival is Arrival.OUT_OF_ORDER:
+            if arrival is Arrival.DUPLICATE:
+                self._reject(topics.WRENCH_CMD, duplicate_stamp(stamp_ns))
+            elif arrival is Arrival.OUT_OF_ORDER:
                 integrated_ns = self.schedule.tick_time_ns(self.gate.last_released_tick)
                 self._reject(topics.WRENCH_CMD, out_of_order(
                     stamp_ns, f'tick t = {integrated_ns * 1e-9:.6f} s already integrated'))
             elif arrival is Arrival.LATE:
-                if command is not None:
-                    # Slow, not silent: the failsafe counts ticks with no command at all.
-                    self.ticks_without_command = 0
+                # Slow, not silent: the failsafe counts ticks with no command at all.
+                self.ticks_without_command = 0
                 self.throttled.warn('late:wrench', (
                     f'late message on {self.resolve_topic_name(topics.WRENCH_CMD)}: '
                     f'header.stamp is {stamp_ns * 1e-9:.6f} s, after its tick was integrated '
                     'at a missed deadline; not used'))
-        elif command is not None:
+        else:
             if stamp_ns < self.newest_command_ns:
                 self._reject(topics.WRENCH_CMD, out_of_order(
                     stamp_ns, f'the newest valid command, {self.newest_command_ns * 1e-9:.6f} s'))
+                return
+            if stamp_ns == self.newest_command_ns:
+                self._reject(topics.WRENCH_CMD, duplicate_stamp(stamp_ns))
                 return
             self.newest_command_ns = stamp_ns
             self.command = command
