@@ -95,6 +95,9 @@ class Fuzzer(RosTestHarness):
 
     def _on_clock(self, msg):
         self.sim_ns = max(self.sim_ns, stamp_to_ns(msg.clock))
+        if not self.echoing:
+            self._pending_echo.clear()
+            return
         # A tick after a sample's own: every consumer has taken the real one.
         for topic, (stamp_ns, msg) in list(self._pending_echo.items()):
             if stamp_ns < self.sim_ns:
@@ -214,7 +217,6 @@ def test_fuzzed_run_flies_exactly_like_a_clean_one(tmp_path, clean_odometry):
         fuzzer.echoing = False
         fuzz_wall_s = time.monotonic() - start_wall
         code = run.wait(300)
-        fuzzer.spin_for(0.5)
     finally:
         if run.poll() is None:
             run.kill()
@@ -230,6 +232,14 @@ def test_fuzzed_run_flies_exactly_like_a_clean_one(tmp_path, clean_odometry):
     assert set(fuzzer.published) == set(INPUT_TOPICS), fuzzer.published   # every topic
     assert set(fuzzer.echoed) == set(STREAM_TOPICS), fuzzer.echoed
 
+    fuzzed = simulator_odometry(tmp_path / 'bag', fuzzer.sent_bytes[topics.ODOM])
+    assert len(fuzzed) == len(clean_odometry) == round(DURATION_S / SCHEDULE.tick_period_s) + 1
+    first_difference = next((k for k, (a, b) in enumerate(zip(fuzzed, clean_odometry))
+                             if a != b), None)
+    assert first_difference is None, \
+        f'odometry differs from tick {first_difference} (t = ' \
+        f'{first_difference * SCHEDULE.tick_period_s:.3f} s) on'
+
     counters = summaries(run_log)
     print('refusals (node: counted / sent):', {node: (counters[node]['rejected_messages'],
                                                       fuzzer.expected[node]) for node in NODES})
@@ -239,11 +249,3 @@ def test_fuzzed_run_flies_exactly_like_a_clean_one(tmp_path, clean_odometry):
         assert counters[node]['rejected_messages'] == fuzzer.expected[node], \
             (node, counters[node], fuzzer.expected[node])
     assert counters['quad_sim']['failsafe_activations'] == 0
-
-    fuzzed = simulator_odometry(tmp_path / 'bag', fuzzer.sent_bytes[topics.ODOM])
-    assert len(fuzzed) == len(clean_odometry) == round(DURATION_S / SCHEDULE.tick_period_s) + 1
-    first_difference = next((k for k, (a, b) in enumerate(zip(fuzzed, clean_odometry))
-                             if a != b), None)
-    assert first_difference is None, \
-        f'odometry differs from tick {first_difference} (t = ' \
-        f'{first_difference * SCHEDULE.tick_period_s:.3f} s) on'

@@ -47,7 +47,7 @@ from geometry_msgs.msg import InertiaStamped, QuaternionStamped, Vector3Stamped,
 
 from quad_common import topics
 from quad_common.conversions import (InvalidMessage, mass_estimate_from_msg,
-                                     quaternion_from_msg, stamp_to_ns,
+                                     quaternion_from_msg, received_stamp_ns,
                                      thrust_setpoint_from_msg, wrench_command_msg)
 from quad_common.lockstep import InputRule, duplicate_stamp, out_of_order
 from quad_common.node_base import TickedNode, run_node
@@ -101,21 +101,23 @@ class AttitudeControllerNode(TickedNode):
     @staticmethod
     def _parse_attitude(msg: QuaternionStamped):
         """(stamp_ns, (roll, pitch, yaw) rad) of a valid attitude setpoint."""
-        return stamp_to_ns(msg.header.stamp), quaternion_to_euler(*quaternion_from_msg(msg))
+        return received_stamp_ns(msg.header.stamp), quaternion_to_euler(*quaternion_from_msg(msg))
 
     def _parse_thrust(self, msg: Vector3Stamped):
         """(stamp_ns, U1 N) of a valid thrust setpoint."""
-        return (stamp_to_ns(msg.header.stamp),
+        return (received_stamp_ns(msg.header.stamp),
                 thrust_setpoint_from_msg(msg, self.max_thrust_n))
 
     def _on_mass(self, msg: InertiaStamped) -> None:
         """Keep the newest valid m_hat for the failsafe hover thrust."""
-        stamp_ns = stamp_to_ns(msg.header.stamp)
         try:
+            stamp_ns = received_stamp_ns(msg.header.stamp)
             mass_kg = mass_estimate_from_msg(msg, self.vehicle.airframe_mass_kg,
                                              self.vehicle.max_takeoff_mass_kg)
         except InvalidMessage as exc:
             self.reject(topics.MASS_ESTIMATE, str(exc))
+            return
+        if self._too_far_ahead(topics.MASS_ESTIMATE, stamp_ns):
             return
         if stamp_ns < self._newest_mass_ns:
             self.reject(topics.MASS_ESTIMATE, out_of_order(

@@ -21,7 +21,7 @@ from geometry_msgs.msg import (InertiaStamped, PoseStamped, QuaternionStamped, T
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from quad_common.conversions import (InvalidMessage, ns_to_stamp, quaternion_msg,
-                                     require_frame, stamp_to_ns, vector3_msg)
+                                     received_stamp_ns, require_frame, vector3_msg)
 from quad_common.conversions import mass_estimate_from_msg as _mass_estimate_from_msg
 from quad_common.rotations import euler_to_quaternion
 from quad_common.topics import BODY_FRAME, WORLD_FRAME
@@ -55,7 +55,7 @@ def pose_setpoint_from_msg(msg: PoseStamped) -> tuple:
     the message for :meth:`~ib_position_controller.stage.PositionStage.queue_pose`.
     """
     require_frame('header.frame_id', msg.header.frame_id, (WORLD_FRAME,))
-    return (stamp_to_ns(msg.header.stamp), _xyz(msg.pose.position),
+    return (received_stamp_ns(msg.header.stamp), _xyz(msg.pose.position),
             _xyzw(msg.pose.orientation))
 
 
@@ -90,7 +90,7 @@ def trajectory_from_msg(msg: MultiDOFJointTrajectory) -> tuple:
         points.append((point.time_from_start.sec + point.time_from_start.nanosec * 1e-9,
                        _xyz(transform.translation), _xyzw(transform.rotation),
                        _linear(point.velocities), _linear(point.accelerations)))
-    return stamp_to_ns(msg.header.stamp), tuple(points)
+    return received_stamp_ns(msg.header.stamp), tuple(points)
 
 
 # -- setpoint messages (scenario player, tests) ------------------------------

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from geometry_msgs.msg import InertiaStamped, Vector3Stamped, WrenchStamped
 
-from quad_common.conversions import (InvalidMessage, inertia_msg, require_finite,
-                                     require_frame, require_within, stamp_to_ns,
+from quad_common.conversions import (InvalidMessage, inertia_msg, received_stamp_ns,
+                                     require_finite, require_frame, require_within,
                                      vector3_from_msg, vector3_msg, wrench_command_from_msg)
 from quad_common.limits import MAX_ABS_ALTITUDE_TERM, InputLimits
 from quad_common.topics import BODY_FRAME, WORLD_FRAME
@@ -33,7 +33,7 @@ def altitude_terms_from_msg(msg: Vector3Stamped,
     terms = vector3_from_msg(msg, (WORLD_FRAME,))
     require_within('vector', terms, max_abs_term, '(z8 m/s, B_z m/s^2, z7 m)')
     z8, bracket, z7 = terms
-    return AltitudeTermsSample(stamp_to_ns(msg.header.stamp), z8, bracket, z7)
+    return AltitudeTermsSample(received_stamp_ns(msg.header.stamp), z8, bracket, z7)
 
 
 def wrench_command_with_stamp_from_msg(msg: WrenchStamped,
@@ -43,7 +43,7 @@ def wrench_command_with_stamp_from_msg(msg: WrenchStamped,
     Force (0, 0, U1) in ``base_link``, U1 and the torques within ``limits``
     (see ``quad_common.conversions.wrench_command_from_msg``).
     """
-    return stamp_to_ns(msg.header.stamp), wrench_command_from_msg(msg, limits)
+    return received_stamp_ns(msg.header.stamp), wrench_command_from_msg(msg, limits)
 
 
 def mass_estimate_msg(time_ns: int, estimate: MassEstimate) -> InertiaStamped:

@@ -84,7 +84,11 @@ def decode_odometry(data: bytes):
     if data[:2] != b'\x00\x01':
         raise CdrError(f'encapsulation {data[:4].hex()} is not little-endian CDR')
     try:
-        stamp_ns = stamp_ns_of(data)
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        if sec < 0 or nanosec >= 1_000_000_000:
+            raise CdrError(f'header.stamp is (sec {sec}, nanosec {nanosec}): sec must be >= 0 '
+                           'and nanosec < 1e9')
+        stamp_ns = sec * 1_000_000_000 + nanosec
         frame_id, offset = _read_string(data, 8)
         child_frame_id, offset = _read_string(data, offset)
         offset = _align(offset, 8)

@@ -35,6 +35,19 @@ def stamp_to_ns(stamp: Time) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def received_stamp_ns(stamp: Time, field: str = 'header.stamp') -> int:
+    """Integer nanoseconds of a received stamp; InvalidMessage unless well-formed.
+
+    builtin_interfaces/Time counts ``sec`` >= 0 here (simulation and ROS
+    time both start at or after 0) and ``nanosec`` in [0, 1e9).
+    """
+    if stamp.sec < 0:
+        raise InvalidMessage(f'{field}.sec is {stamp.sec} (must be >= 0)')
+    if stamp.nanosec >= 1_000_000_000:
+        raise InvalidMessage(f'{field}.nanosec is {stamp.nanosec} (must be < 1e9)')
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def ns_to_stamp(time_ns: int) -> Time:
     """Integer nanoseconds (>= 0) -> builtin_interfaces/Time."""
     sec, nanosec = divmod(int(time_ns), 1_000_000_000)

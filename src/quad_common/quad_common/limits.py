@@ -43,6 +43,12 @@ MAX_ACCELERATION_M_S2 = 100.0
 #: magnitude below it (|z7| <= 2 MAX_ABS_POSITION_M; B_z is a gain-weighted
 #: sum of errors of that size).
 MAX_ABS_ALTITUDE_TERM = 1e6
+#: How far ahead of its receiver's clock a stream message (odometry,
+#: setpoints, estimates, commands) may be stamped, s. A producer stamps the
+#: tick it computed, which a receiver's clock trails by at most a tick or two
+#: (2-4 ms); a message a second ahead is no sample of this run, and in
+#: lockstep it would open ticks whose inputs never come.
+MAX_STREAM_LEAD_S = 1.0
 
 
 @dataclass(frozen=True)

@@ -57,8 +57,8 @@ from std_msgs.msg import Bool
 from quad_common.config import ConfigError, load_schedule, load_vehicle
 from quad_common import scheduling, topics
 from quad_common.cdr import CdrError, stamp_ns_of
-from quad_common.conversions import InvalidMessage, odometry_from_bytes, stamp_to_ns
-from quad_common.limits import InputLimits
+from quad_common.conversions import InvalidMessage, odometry_from_bytes, received_stamp_ns
+from quad_common.limits import MAX_STREAM_LEAD_S, InputLimits
 from quad_common.lockstep import Arrival, InputRule, TickGate, duplicate_stamp, out_of_order
 from quad_common.params import declare
 from quad_common.qos import LATCHED_QOS, STREAM_QOS
@@ -118,6 +118,7 @@ class TickedNode(Node):
         self.schedule = load_schedule(f'{config_dir}/schedule.yaml' if config_dir else None)
         #: What this node's inputs must stay within (quad_common.limits).
         self.limits = InputLimits.for_vehicle(self.vehicle)
+        self._max_lead_ns = round(MAX_STREAM_LEAD_S * 1e9)
         if self.mode == 'lockstep':
             self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
         self.throttled = ThrottledLog(self.get_logger())
@@ -209,10 +210,7 @@ class TickedNode(Node):
                 stamp_ns, value = odometry_from_bytes(data, self.limits)
             except InvalidMessage as exc:
                 self.reject(topics.ODOM, str(exc))
-                try:
-                    stamp_ns, value = stamp_ns_of(data), None
-                except CdrError:
-                    return          # not even a header: nothing to answer
+                return              # answers nothing (TickGate.offer)
             self._offer(name, stamp_ns, value)
         self._input_subscriptions[name] = (topics.ODOM, self.create_subscription(
             Odometry, topics.ODOM, callback, STREAM_QOS, raw=True))
@@ -227,14 +225,30 @@ class TickedNode(Node):
 
     def _on_input(self, name: str, topic: str, parse, msg) -> None:
         try:
+            stamp_ns = received_stamp_ns(msg.header.stamp)
             value = parse(msg)
         except InvalidMessage as exc:
             self.reject(topic, str(exc))
-            value = None
-        self._offer(name, stamp_to_ns(msg.header.stamp), value)
+            return
+        self._offer(name, stamp_ns, value)
+
+    def _too_far_ahead(self, topic: str, stamp_ns: int) -> bool:
+        """Refuse a stream message stamped beyond MAX_STREAM_LEAD_S after this node's clock.
+
+        Before the node's clock has started (lockstep: no /clock yet) nothing is refused.
+        """
+        now_ns = self.get_clock().now().nanoseconds
+        if now_ns > 0 and stamp_ns > now_ns + self._max_lead_ns:
+            self.reject(topic, f'header.stamp is {stamp_ns * 1e-9:.6f} s: more than '
+                               f'{MAX_STREAM_LEAD_S:g} s after this node\'s clock, '
+                               f'{now_ns * 1e-9:.6f} s')
+            return True
+        return False
 
     def _offer(self, name: str, stamp_ns: int, value) -> None:
         topic = self._input_subscriptions[name][0]
+        if value is not None and self._too_far_ahead(topic, stamp_ns):
+            return
         if self.lockstep:
             # A refused message (value None) answers nothing: see TickGate.offer.
             arrival = self._gate.offer(name, stamp_ns, value, time.monotonic())

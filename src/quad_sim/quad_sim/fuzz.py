@@ -6,7 +6,8 @@ values, wrong frames, empty or duplicated joint names, zero and non-unit
 quaternions, masses, forces, torques and rates beyond the vehicle's limits,
 setpoints outside the flight box), the other fields plausible (subnormals
 included), stamped at, just before or just after the current tick, at zero
-or far in the future. Every message it makes is invalid by construction:
+or far in the future; or valid but for a malformed stamp, or (streams)
+stamped seconds to days ahead. Every message it makes is invalid by construction:
 a lockstep run that refuses all of them flies exactly as a clean one (the
 fuzz system test's oracle, ``test/test_fuzz.py``).
 
@@ -124,6 +125,7 @@ class HostileMessages:
         self.limits = InputLimits.for_vehicle(vehicle)
         self.events = events
         self.tick_ns = tick_ns
+        self._spoil = True          # False: build a valid body (the stamp is the bad field)
         self._builders: dict[str, Callable[[int], tuple[object, tuple[str, ...]]]] = {
             topics.ODOM: self._odometry, topics.MASS_ESTIMATE: self._mass_estimate,
             topics.ATTITUDE_SETPOINT: self._attitude, topics.THRUST_SETPOINT: self._thrust,
@@ -135,8 +137,33 @@ class HostileMessages:
 
     # -- public -----------------------------------------------------------
     def message(self, topic: str, now_ns: int):
-        """(message, names of the fields made invalid) for ``topic`` near ``now_ns``."""
-        return self._builders[topic](self.stamp(now_ns))
+        """(message, names of the fields made invalid) for ``topic`` near ``now_ns``.
+
+        Most messages have one or more invalid fields; some are valid but for
+        a malformed stamp (negative ``sec``, ``nanosec`` >= 1e9), and on a
+        stream topic some are valid but stamped seconds to days ahead of the
+        run (beyond :data:`~quad_common.limits.MAX_STREAM_LEAD_S`).
+        """
+        build = self._builders[topic]
+        kind = self.rng.random()
+        if kind < 0.1 or (kind < 0.2 and topic in STREAM_TOPICS):
+            self._spoil = False
+            try:
+                if kind < 0.1:
+                    msg, _ = build(now_ns)
+                    if self.rng.random() < 0.5:
+                        msg.header.stamp = Time(sec=-int(self.rng.integers(1, 2**31)),
+                                                nanosec=0)
+                    else:
+                        msg.header.stamp = Time(sec=now_ns // 1_000_000_000, nanosec=int(
+                            self.rng.integers(1_000_000_000, 2**32)))
+                    return msg, ('header.stamp',)
+                lead_ns = int(10 ** self.rng.uniform(math.log10(5e9), 14))
+                msg, _ = build(now_ns + lead_ns)
+                return msg, ('header.stamp (ahead)',)
+            finally:
+                self._spoil = True
+        return build(self.stamp(now_ns))
 
     def stamp(self, now_ns: int) -> int:
         """At, just before or just after the current tick; zero; or far in the future."""
@@ -150,7 +177,9 @@ class HostileMessages:
         return values[self.rng.integers(len(values))]
 
     def _corrupt(self, slots: tuple[str, ...]) -> tuple[str, ...]:
-        """One slot most of the time, several (or all) now and then."""
+        """One slot most of the time, several (or all) now and then; none for a valid body."""
+        if not self._spoil:
+            return ()
         n = 1 if self.rng.random() < 0.7 else int(self.rng.integers(2, len(slots) + 1))
         chosen = self.rng.choice(len(slots), size=min(n, len(slots)), replace=False)
         return tuple(slots[i] for i in sorted(chosen))

@@ -83,9 +83,9 @@ from quad_common import topics
 from quad_common.config import ConfigError, load_schedule, load_vehicle
 from quad_common.conversions import (InvalidMessage, clock_msg, force_from_msg,
                                      inertia_msg, odometry_bytes, payload_drop_from_msg,
-                                     payload_flow_from_msg, rotor_speeds_msg, stamp_to_ns,
-                                     wrench_command_from_msg, wrench_msg)
-from quad_common.limits import InputLimits
+                                     payload_flow_from_msg, received_stamp_ns, rotor_speeds_msg,
+                                     stamp_to_ns, wrench_command_from_msg, wrench_msg)
+from quad_common.limits import MAX_STREAM_LEAD_S, InputLimits
 from quad_common.lockstep import (Arrival, InputRule, OutOfOrderEvent, TickGate, duplicate_stamp,
                                   out_of_order)
 from quad_common.node_base import (MODES, STEADY_CLOCK, ThrottledLog, declare_realtime_priority,
@@ -267,12 +267,19 @@ class QuadSimNode(Node):
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         try:
+            stamp_ns = received_stamp_ns(msg.header.stamp)
             command = wrench_command_from_msg(msg, self.limits)
         except InvalidMessage as exc:
             # Answers no tick: anyone can publish here (see TickGate.offer).
             self._reject(topics.WRENCH_CMD, str(exc))
             return
-        stamp_ns = stamp_to_ns(msg.header.stamp)
+        now_ns = (self.core.time_ns if self.mode == 'lockstep'
+                  else self.get_clock().now().nanoseconds)
+        if stamp_ns > now_ns + round(MAX_STREAM_LEAD_S * 1e9):
+            self._reject(topics.WRENCH_CMD, (
+                f'header.stamp is {stamp_ns * 1e-9:.6f} s: more than {MAX_STREAM_LEAD_S:g} s '
+                f'after the simulator\'s time, {now_ns * 1e-9:.6f} s'))
+            return
         if self.mode == 'lockstep':
             arrival = self.gate.offer('wrench', stamp_ns, command, time.monotonic())
             if arrival is Arrival.DUPLICATE:
@@ -306,6 +313,7 @@ class QuadSimNode(Node):
     def _on_drop(self, msg: InertiaStamped) -> None:
         self.events_received += 1
         try:
+            received_stamp_ns(msg.header.stamp)       # well-formed, or refused
             mass_kg = payload_drop_from_msg(msg, self.core.vehicle.max_payload_kg)
         except InvalidMessage as exc:
             self._reject(topics.PAYLOAD_DROP, str(exc))
@@ -315,6 +323,7 @@ class QuadSimNode(Node):
     def _on_flow(self, msg: JointTrajectory) -> None:
         self.events_received += 1
         try:
+            received_stamp_ns(msg.header.stamp)       # well-formed, or refused
             profile = payload_flow_from_msg(msg, self.max_flow_kg_s)
         except InvalidMessage as exc:
             self._reject(topics.PAYLOAD_FLOW, str(exc))
@@ -326,6 +335,7 @@ class QuadSimNode(Node):
     def _on_disturbance(self, msg: WrenchStamped) -> None:
         self.events_received += 1
         try:
+            received_stamp_ns(msg.header.stamp)       # well-formed, or refused
             force = force_from_msg(msg, self.max_disturbance_n)
         except InvalidMessage as exc:
             self._reject(topics.DISTURBANCE_FORCE, str(exc))

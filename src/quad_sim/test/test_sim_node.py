@@ -142,7 +142,7 @@ def test_bad_input_is_rejected_with_reason_and_node_keeps_running(lease, control
     controller.override[nan_tick] = wrench_command_msg(
         SCHEDULE.tick_time_ns(nan_tick), (float('nan'), 0.0, 0.0, 0.0))
     sim = start_node(lease, 'quad_sim', 'quad_sim_node', tmp_path,
-                     params={'start_barrier.settle_s': 0.2})
+                     params={'start_barrier.settle_s': 0.2, 'deadline_timeout_s': 0.2})
     try:
         assert controller.spin_until(lambda: len(controller.odom) > 40, 30.0), sim.log()
         # Volatile QoS: publish only once the simulator's subscription is matched.
@@ -163,7 +163,10 @@ def test_bad_input_is_rejected_with_reason_and_node_keeps_running(lease, control
     # the same second: its line is rate-limited, the count below has it.
     summary = summary_of(sim)
     assert summary['rejected_messages'] == 3
-    assert summary['missed_deadlines'] == 0
+    # The NaN command answers nothing (anyone may publish on the topic): its tick waits
+    # for its deadline, then holds the last valid command; one tick is no failsafe.
+    assert summary['missed_deadlines'] == 1
+    assert summary['failsafe_activations'] == 0
     assert summary['final_mass_kg'] == pytest.approx(22.5)
     for msg in controller.odom:
         assert all(map(lambda v: v == v, odometry_from_msg(msg)[0]))
