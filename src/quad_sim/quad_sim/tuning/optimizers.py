@@ -27,7 +27,19 @@ The algorithms are the published ones, in the form of their authors'
 reference codes where those exist; where a paper's algorithm is sequential
 (a candidate is accepted before the next is generated), the batch version
 generates a phase's candidates from the same population and accepts them
-in order, which the docstrings state.
+in order, which the docstrings state. Where this code departs from the
+reference code, or the code from its paper, the docstring says so, and why.
+
+Where the minimum sits matters to two of them. ABC, CS, MFPA and DE move by
+differences of population members (and Levy steps scaled by them), so a run
+on a translated problem is the same run translated. GWO and MSA, as their
+authors' codes do, take steps scaled by the distance of the leaders from the
+coordinate *origin* (not from the centre of the bounds): they converge on a
+minimum at the origin much faster than on one elsewhere, and a test with the
+minimum at 0 flatters them (their docstrings give the measured numbers;
+``bench/bench_optimizers.py`` separates origin from centre). In the tuner
+the origin is the point of all gains zero, at or below every lower bound
+(gains are >= 0): these two are drawn towards low gains.
 
 Algorithms (``ALGORITHMS``): ``abc``, ``gwo``, ``cs``, ``msa``, ``mfpa``
 (in-house), ``de`` (``scipy.optimize.differential_evolution``, the baseline).
@@ -354,6 +366,25 @@ def abc(objective_batch: ObjectiveBatch, bounds, budget: int, seed: int,
 # Grey Wolf Optimizer
 # --------------------------------------------------------------------------
 
+def _update_leaders(leaders: list, f: np.ndarray, x: np.ndarray) -> list:
+    """Alpha, beta, delta after the wolves ``x`` (n, d) scored ``f``, in order.
+
+    Mirjalili's rule (the authors' code): a wolf better than alpha replaces
+    alpha only (the old alpha is not demoted to beta); one between alpha and
+    beta replaces beta; one between beta and delta replaces delta.
+    ``leaders`` is ``[(score, position or None)] * 3``.
+    """
+    (sa, pa), (sb, pb), (sd, pd) = leaders
+    for fi, xi in zip(f.tolist(), x):
+        if fi < sa:
+            sa, pa = fi, xi.copy()
+        if sa < fi < sb:
+            sb, pb = fi, xi.copy()
+        if sa < fi and sb < fi < sd:
+            sd, pd = fi, xi.copy()
+    return [(sa, pa), (sb, pb), (sd, pd)]
+
+
 def _gwo_body(ev, rng, lower, upper, wolves: int = 30):
     n = _need_int('wolves', wolves, 3)
     d = lower.size
@@ -362,20 +393,13 @@ def _gwo_body(ev, rng, lower, upper, wolves: int = 30):
     leaders = [(math.inf, None)] * 3                 # (score, position): alpha, beta, delta
     for it in range(iterations):
         f = ev(x)
-        for i in range(n):                           # the three best found so far
-            fi = f[i]
-            if fi < leaders[0][0]:
-                leaders = [(fi, x[i].copy()), leaders[0], leaders[1]]
-            elif fi < leaders[1][0]:
-                leaders = [leaders[0], (fi, x[i].copy()), leaders[1]]
-            elif fi < leaders[2][0]:
-                leaders = [leaders[0], leaders[1], (fi, x[i].copy())]
+        leaders = _update_leaders(leaders, f, x)
         if ev.exhausted:
             break
         a = 2.0 - it * (2.0 / iterations)
         new = np.zeros_like(x)
         for score, pos in leaders:
-            if pos is None:                          # fewer than three finite wolves yet
+            if pos is None:                          # not found yet (or no finite wolf)
                 pos = leaders[0][1] if leaders[0][1] is not None else x[rng.integers(0, n)]
             r1 = rng.random((n, d))
             r2 = rng.random((n, d))
@@ -402,12 +426,32 @@ def gwo(objective_batch: ObjectiveBatch, bounds, budget: int, seed: int,
 
     Notes
     -----
-    Each iteration: evaluate the pack; alpha, beta, delta are the three best
-    positions found so far; ``a`` falls linearly from 2 to 0 over the
-    iterations; each wolf moves to the mean of
-    ``X_l - A_l |C_l X_l - X|`` over the three leaders l, with
+    Each iteration: evaluate the pack; update alpha, beta and delta; ``a``
+    falls linearly from 2 to 0 over the iterations; each wolf moves to the
+    mean of ``X_l - A_l |C_l X_l - X|`` over the three leaders l, with
     ``A = 2 a r1 - a``, ``C = 2 r2`` (r1, r2 ~ U[0, 1] per dimension),
     clipped to the bounds (as the authors' code does).
+
+    The leaders are updated as in the authors' code, wolf by wolf: a wolf
+    better than alpha becomes alpha (the old alpha is *not* demoted to
+    beta), one strictly between alpha and beta becomes beta, one strictly
+    between beta and delta becomes delta; so beta and delta are not always
+    the second and third best found. Measured against keeping the three best
+    (10-D, 20,000 evaluations, 10 seeds, ``bench/bench_optimizers.py``):
+    with the minimum at the origin Rastrigin is solved in 8 runs instead of
+    5 and Griewank in 6 instead of 3; with the minimum at a random point the
+    medians move both ways (Rastrigin 11 vs 13, Ackley 0.17 vs 0.48, sphere
+    0.097 vs 0.017). One departure: the code starts the leaders at the
+    origin, and a leader not found yet would pull the pack there; here it is
+    replaced by alpha (by a random wolf before any finite value).
+
+    Bias towards the origin (in the method, kept): once the pack is near a
+    leader, ``|C X_l - X|`` is about ``|C - 1| |X_l|`` per dimension, so the
+    steps shrink with the leader's distance from the coordinate origin, not
+    from the minimum. At 5,000 evaluations the 10-D sphere reaches 5e-20
+    (median) with its minimum at the origin, 2e-20 with the origin off the
+    centre of the bounds, and 0.029 with the minimum at a random point of
+    U(-4, 4)^10.
     """
     return _run('gwo', _gwo_body, objective_batch, bounds, budget, seed, callback, params)
 
@@ -481,6 +525,11 @@ def cs(objective_batch: ObjectiveBatch, bounds, budget: int, seed: int,
 # Moth Swarm Algorithm
 # --------------------------------------------------------------------------
 
+def _round_half_up(v: float) -> int:
+    # MATLAB's round (the authors' code), not Python's round half to even.
+    return int(math.floor(v + 0.5))
+
+
 def _msa_body(ev, rng, lower, upper, moths: int = 50, pathfinders: Optional[int] = None,
               levy_scale: float = 0.01, beta: float = 1.5):
     n = _need_int('moths', moths, 8)
@@ -527,7 +576,7 @@ def _msa_body(ev, rng, lower, upper, moths: int = 50, pathfinders: Optional[int]
         light_of = _roulette(rng, _fitness(f[:nc]), n)
         guide = x[:nc][light_of]
         # 2. Transverse orientation: prospectors spiral around their light source.
-        nf = int(round((n - nc) * (1.0 - t / iterations)))
+        nf = _round_half_up((n - nc) * (1.0 - t / iterations))
         a = -1.0 - t / iterations
         if nf > 0:
             idx = np.arange(nc, nc + nf)
@@ -542,7 +591,7 @@ def _msa_body(ev, rng, lower, upper, moths: int = 50, pathfinders: Optional[int]
         start = nc + nf
         n_onlookers = n - start
         if n_onlookers > 0:
-            n_gauss = int(round(n_onlookers / 2))
+            n_gauss = _round_half_up(n_onlookers / 2)
             gauss = np.arange(start, start + n_gauss)
             alim = np.arange(start + n_gauss, n)
             if n_gauss:
@@ -621,7 +670,20 @@ def msa(objective_batch: ObjectiveBatch, bounds, budget: int, seed: int,
        ``x + 0.001 U[lb - x, ub - x] + 2 t/T r1 (g - x) + (1 - t/T) r2 (x_p - x)``.
 
     The next swarm is the n best distinct objective values of the new and
-    the previous swarm. Moves are clipped to the bounds.
+    the previous swarm. Moves are clipped to the bounds. Group sizes are
+    rounded half up, as MATLAB's ``round`` in the authors' code.
+
+    Bias towards the origin (in the method and the authors' code, kept):
+    the Gaussian walks' ``e1 g - e2 x`` and the redraw scale
+    ``|r1 x - r2 g|`` grow with the distance of g and x from the coordinate
+    origin, and the crossover rule's coefficient of variation is measured
+    from it. At 5,000 evaluations (10-D, bounds [-5, 5], median of 10 seeds,
+    ``bench/bench_optimizers.py``) sphere reaches 9e-34, Rastrigin 0 and
+    Ackley 4e-15 with the minimum at the origin (the same with the origin
+    off the centre of the bounds), but 2e-4, 13 and 1.8 with it at a random
+    point of U(-4, 4)^10, behind ABC (4e-5, 2.2, 0.01) on all three and DE
+    (2e-10, 14, 2e-5) on two, and 1e-5, 23 and 2.2 with it at the centre of
+    bounds moved off the origin: the pull is to the origin, not the centre.
     """
     return _run('msa', _msa_body, objective_batch, bounds, budget, seed, callback, params)
 
@@ -647,9 +709,10 @@ def _mfpa_body(ev, rng, lower, upper, flowers: int = 25, switch_probability: flo
     f = ev(x)
     while not ev.exhausted:
         best = x[int(np.argmin(f))].copy()
-        # Pollination (Yang 2012): global (Levy flight toward the best) with
-        # probability p, else local (flower constancy: difference of two flowers).
-        glob = rng.random(n) < p
+        # Pollination, the switch as in Yang's code: global (Levy flight toward
+        # the best) when rand > p, else local (flower constancy: difference of
+        # two flowers). The paper's pseudo-code has rand < p; measured worse.
+        glob = rng.random(n) > p
         step = levy_scale * levy_steps(rng, beta, (n, d)) * (x - best)
         eps = rng.random((n, 1))
         pair = np.array([rng.permutation(n)[:2] for _ in range(n)])
@@ -699,7 +762,9 @@ def mfpa(objective_batch: ObjectiveBatch, bounds, budget: int, seed: int,
     flowers : int
         Population n. Default 25.
     switch_probability : float
-        p, probability of global pollination. Default 0.8 (Yang 2012).
+        p: a flower is pollinated globally when ``rand > p``, with
+        probability ``1 - p``, as in Yang's reference code. Default 0.8
+        (Yang 2012), i.e. 20 % global and 80 % local.
     levy_scale : float
         Scale of the Levy step ``0.01 L (x - g*)`` of Yang's code. Default 0.01.
     beta : float
@@ -714,9 +779,21 @@ def mfpa(objective_batch: ObjectiveBatch, bounds, budget: int, seed: int,
     Notes
     -----
     Generation: each flower is pollinated globally,
-    ``x + 0.01 L (x - g*)``, with probability p, else locally,
+    ``x + 0.01 L (x - g*)``, with probability ``1 - p``, else locally,
     ``x + eps (x_j - x_k)`` (eps ~ U[0, 1], j != k random), clipped,
     accepted if not worse (batch: all from the same population and g*).
+
+    The switch follows Yang's reference code (global when ``rand > p``);
+    the paper's pseudo-code takes the global step when ``rand < p`` (80 %
+    of the flowers at p = 0.8). Measured at 20,000 evaluations (10-D,
+    minimum at a random point of U(-4, 4)^10, bounds [-5, 5], median of 10
+    seeds, ``bench/bench_optimizers.py``), the code's rule against the
+    paper's (``switch_probability=0.2`` here): sphere 8e-11 vs 1e-4, Ackley
+    7e-5 vs 0.23, Griewank 0.013 vs 0.027, Rastrigin 15 vs 27, Rosenbrock
+    2.6 vs 7.6. One departure from the code: its local step starts from the
+    flower's last trial, rejected or not; here, as in the paper's formula,
+    from the flower.
+
     Clonal step: the ``elites`` best flowers get ``clones`` clones each,
     ``x + exp(-rho a) sigma N(0, 1)`` with ``a`` the affinity normalised to
     [0, 1] over the elites (1 = best) and ``sigma`` the population's
@@ -740,9 +817,12 @@ def _de_body(ev, rng, lower, upper, population: int = 30, strategy: str = 'best1
     from scipy.stats import qmc
 
     n = _need_int('population', population, 5)
-    d = lower.size
-    init = qmc.scale(qmc.LatinHypercube(d, rng=rng).random(n), lower, upper) \
-        if np.any(upper > lower) else np.tile(lower, (n, 1))
+    # Latin hypercube on the free dimensions only: qmc.scale rejects lower == upper.
+    free = upper > lower
+    init = np.tile(lower, (n, 1))
+    if free.any():
+        init[:, free] = qmc.scale(qmc.LatinHypercube(int(free.sum()), rng=rng).random(n),
+                                  lower[free], upper[free])
     init = np.clip(init, lower, upper)
 
     def batch(xt: np.ndarray) -> np.ndarray:
@@ -753,9 +833,8 @@ def _de_body(ev, rng, lower, upper, population: int = 30, strategy: str = 'best1
         if ev.exhausted:
             raise StopIteration
 
-    # Equal bounds are not allowed by scipy; widen them by nothing the evaluator sees.
-    width = np.where(upper > lower, 0.0, 1e-12)
-    differential_evolution(batch, list(zip(lower, upper + width)), strategy=strategy,
+    # scipy keeps a parameter with lower == upper at that value (no widening needed).
+    differential_evolution(batch, list(zip(lower, upper)), strategy=strategy,
                            maxiter=ev.budget // n + 1, popsize=1, init=init,
                            mutation=mutation, recombination=recombination, rng=rng,
                            tol=0.0, atol=0.0, polish=False, updating='deferred',
@@ -788,7 +867,9 @@ def de(objective_batch: ObjectiveBatch, bounds, budget: int, seed: int,
     Vectorised, ``updating='deferred'`` (one batch per generation), no
     polishing (it would spend evaluations outside the budget accounting),
     ``tol = atol = 0``: it runs until the budget is spent or every member of
-    the population has the same objective value.
+    the population has the same objective value. A dimension with
+    ``lower == upper`` stays at that value (the Latin hypercube spans the
+    others).
     """
     return _run('de', _de_body, objective_batch, bounds, budget, seed, callback, params)
 
