@@ -19,7 +19,7 @@ the real sample: the copy must not displace it). It requires
   (odometry of ticks a 100 Hz node does not compute at is skipped unread by
   it, which the count models).
 
-``make fuzz`` runs the same test for ``QUAD_FUZZ_DURATION_S`` (600 s by
+``make fuzz`` runs the same test for ``QUAD_FUZZ_DURATION_S`` (120 s by
 default) of simulated flight; ``QUAD_FUZZ_SEED`` picks the seed. Both print
 the seed, the message counts and the rate.
 """

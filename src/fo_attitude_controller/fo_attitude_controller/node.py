@@ -21,15 +21,25 @@ rate-limited line per topic and field naming the value, and counted in the
 summary's ``rejected_messages``; the last valid value is used):
 
 - odometry: non-finite fields, frames other than ``world`` / ``base_link``,
-  a quaternion that is zero or not of unit norm;
+  a quaternion that is zero or not of unit norm, a state beyond
+  :class:`~quad_common.limits.InputLimits` (position, speed, body rates);
 - ``/quad/attitude_setpoint``: non-finite, not in ``world``, zero or
   non-unit quaternion;
 - ``/quad/thrust_setpoint``: non-finite, not in ``base_link``, x or y not 0,
   U1 outside [0, max thrust];
 - ``/quad/mass_estimate``: non-finite, not in ``base_link``, outside the
   vehicle's [airframe, maximum take-off] mass;
-- out of time order: an input stamped before the newest valid one of its
-  topic and the newest tick computed (see :mod:`quad_common.node_base`).
+- any of them with a malformed stamp, stamped more than
+  :data:`~quad_common.limits.MAX_STREAM_LEAD_S` after this node's clock, a
+  second valid one for a stamp already taken (the first wins), or out of
+  time order: stamped before the newest valid one of its topic and the
+  newest tick computed (see :mod:`quad_common.node_base`). A refused
+  message answers no tick: in lockstep the tick waits for a valid one or
+  its deadline.
+
+Core faults: if the cascade refuses a step (a non-finite value) or returns
+a non-finite wrench, the node publishes its last good wrench instead, logs
+it and counts ``core_faults``; it never exits over it.
 
 Watchdog: if no valid setpoint is newer than ``setpoint_timeout_s`` (sim
 time in lockstep), the node commands level attitude (keeping the setpoint

@@ -41,9 +41,19 @@ refused with a log line naming topic, field and value; the last valid
 reference stays. Out of time order: a setpoint stamped before the newest
 setpoint already applied (pose or trajectory: they set the same reference)
 is refused, it would undo a newer one; odometry and m_hat stamped before the
-newest valid one and the newest tick computed are refused (see
-:mod:`quad_common.node_base`). Every refusal is counted in the summary's
-``rejected_messages``. Nothing is clamped. Before any setpoint the reference
+newest valid one and the newest tick computed are refused, and so are a
+second valid one for a stamp already taken (the first wins), one stamped
+more than :data:`~quad_common.limits.MAX_STREAM_LEAD_S` ahead of this
+node's clock, odometry beyond :class:`~quad_common.limits.InputLimits`, and
+any message with a malformed stamp (see :mod:`quad_common.node_base`).
+A trajectory's feed-forward is refused beyond the limits' speed and
+acceleration. Every refusal is counted in the summary's
+``rejected_messages``. Nothing is clamped.
+
+Core faults: if the controller returns a non-finite output, the node
+publishes its last good setpoints instead (nothing, before the first: the
+attitude controller's watchdog then levels the vehicle), logs it and counts
+``core_faults``; it never exits over it. Before any setpoint the reference
 holds the position and yaw of the first odometry (the vehicle rests where it
 is).
 

@@ -11,41 +11,24 @@ strictly increasing times, or is refused with ``InvalidMessage`` /
 import math
 
 from geometry_msgs.msg import PoseStamped, Transform, Twist
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import given, strategies as st
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from quad_common.conversions import InvalidMessage
 from quad_common.limits import MAX_ACCELERATION_M_S2, MAX_SPEED_M_S
+from quad_common.property_testing import SETTINGS, frames, norm, numbers, refused_or
 
 from ib_position_controller.conversions import pose_setpoint_from_msg, trajectory_from_msg
 from ib_position_controller.reference import ReferenceGenerator, ReferenceParams
 from ib_position_controller.stage import InvalidSetpoint, decode_pose, decode_trajectory
 
-SETTINGS = settings(max_examples=300, derandomize=True, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
 REFERENCE = ReferenceGenerator(ReferenceParams())
 BOX = ReferenceParams().box
-
-numbers = st.one_of(
-    st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True),
-    st.floats(-60.0, 60.0),
-    st.sampled_from([0.0, -0.0, 5e-324, 30.0, 30.000001, -50.0, -50.000001, 49.99, 1e300,
-                     MAX_SPEED_M_S, MAX_SPEED_M_S * 1.0001, MAX_ACCELERATION_M_S2 * 1.0001,
-                     math.nan, math.inf, -math.inf]))
-frames = st.one_of(st.sampled_from(['world', '', 'base_link', 'map']), st.text(max_size=6))
-vectors = st.tuples(numbers, numbers, numbers)
-quaternions = st.one_of(st.tuples(numbers, numbers, numbers, numbers),
+REFUSALS = (InvalidMessage, InvalidSetpoint)
+values = numbers((30.0, 50.0, MAX_SPEED_M_S, MAX_ACCELERATION_M_S2), 60.0)
+vectors = st.tuples(values, values, values)
+quaternions = st.one_of(st.tuples(values, values, values, values),
                         st.just((0.0, 0.0, 0.0, 1.0)), st.just((0.0, 0.0, 0.0, 0.0)))
-
-
-def refused_or(check, decode):
-    try:
-        value = decode()
-    except (InvalidMessage, InvalidSetpoint) as exc:
-        assert ' is ' in str(exc) or ' has ' in str(exc), str(exc)
-        return None
-    check(value)
-    return value
 
 
 def inside_box(position):
@@ -66,7 +49,8 @@ def test_pose_setpoint(frame, position, quaternion, stamp_ns):
     def check(setpoint):
         inside_box(setpoint.position_m)
         assert math.isfinite(setpoint.yaw_rad) and abs(setpoint.yaw_rad) <= math.pi
-    refused_or(check, lambda: decode_pose(*pose_setpoint_from_msg(msg), REFERENCE))
+    refused_or(check, lambda: decode_pose(*pose_setpoint_from_msg(msg), REFERENCE),
+               refusals=REFUSALS)
 
 
 points = st.lists(st.tuples(st.integers(-2, 20), st.integers(0, 999_999_999), st.booleans(),
@@ -101,8 +85,9 @@ def test_trajectory_setpoint(frame, names, raw_points):
         assert times and times[0] >= 0 and all(b > a for a, b in zip(times, times[1:]))
         for p in setpoint.points:
             inside_box(p.position_m)
-            assert math.sqrt(sum(v * v for v in p.velocity_m_s)) <= MAX_SPEED_M_S
-            assert math.sqrt(sum(a * a for a in p.acceleration_m_s2)) <= MAX_ACCELERATION_M_S2
+            assert norm(p.velocity_m_s) <= MAX_SPEED_M_S
+            assert norm(p.acceleration_m_s2) <= MAX_ACCELERATION_M_S2
             assert math.isfinite(p.yaw_rad)
-    if refused_or(check, lambda: decode_trajectory(*trajectory_from_msg(msg), REFERENCE)):
+    if refused_or(check, lambda: decode_trajectory(*trajectory_from_msg(msg), REFERENCE),
+                  refusals=REFUSALS):
         assert names in ([], ['base_link'])

@@ -52,11 +52,22 @@ Input validation (nothing is clamped; each refused message is logged, one
 rate-limited line per topic and field naming the value, counted in the
 summary's ``rejected_messages``, and the last valid value is used):
 odometry with non-finite fields, frames other than ``world`` /
-``base_link`` or a zero or non-unit quaternion; altitude terms that are
-non-finite or not in ``world``; wrench commands that are non-finite, not in
-``base_link``, with lateral force or U1 outside [0, max thrust]; and any of
-them stamped before the newest valid one and the newest tick computed (out
-of time order, see :mod:`quad_common.node_base`).
+``base_link``, a zero or non-unit quaternion or a state beyond
+:class:`~quad_common.limits.InputLimits`; altitude terms that are
+non-finite, beyond :data:`~quad_common.limits.MAX_ABS_ALTITUDE_TERM` or not
+in ``world``; wrench commands that are non-finite, not in ``base_link``,
+with lateral force, U1 outside [0, max thrust] or torques beyond the
+rotors'; and any of them with a malformed stamp, more than
+:data:`~quad_common.limits.MAX_STREAM_LEAD_S` ahead of this node's clock,
+a second valid one for a stamp already taken (the first wins) or stamped
+before the newest valid one and the newest tick computed (out of time
+order, see :mod:`quad_common.node_base`). A refused message answers no
+tick.
+
+Core faults: if the estimator refuses an update (a non-finite value; its
+state is left as it was) or returns a non-finite estimate, the node
+publishes the held m_hat flagged invalid on the status topic, logs it and
+counts ``core_faults``; it never exits over it.
 
 Parameters
     ``method`` (``lyapunov`` | ``kalman``), ``initial_mass_kg`` (kg, default

@@ -13,71 +13,37 @@ Derandomized, so CI draws the same examples every run.
 import math
 
 from geometry_msgs.msg import InertiaStamped, PoseStamped, QuaternionStamped, WrenchStamped
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import given, strategies as st
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from quad_common.cdr import encode_odometry
 from quad_common.config import load_vehicle
-from quad_common.conversions import (InvalidMessage, force_from_msg, mass_estimate_from_msg,
-                                     odometry_bytes, odometry_from_bytes, payload_drop_from_msg,
+from quad_common.conversions import (force_from_msg, mass_estimate_from_msg, odometry_bytes,
+                                     odometry_from_bytes, payload_drop_from_msg,
                                      payload_flow_from_msg, pose_from_msg, quaternion_from_msg,
                                      thrust_setpoint_from_msg, vector3_msg,
                                      wrench_command_from_msg)
 from quad_common.limits import InputLimits
+from quad_common.property_testing import (SETTINGS, finite_within, frames, norm, numbers,
+                                          refused_or)
 
 VEHICLE = load_vehicle()
 LIMITS = InputLimits.for_vehicle(VEHICLE)
-EXAMPLES = 300
-SETTINGS = settings(max_examples=EXAMPLES, derandomize=True, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
 #: Every limit a field is compared with, to draw values just inside and outside it.
 EDGES = (LIMITS.max_abs_position_m, LIMITS.max_speed_m_s, LIMITS.max_body_rate_rad_s,
          LIMITS.max_thrust_n, LIMITS.max_roll_pitch_torque_n_m, LIMITS.max_yaw_torque_n_m,
          VEHICLE.airframe_mass_kg, VEHICLE.max_takeoff_mass_kg, VEHICLE.max_payload_kg,
          500.0, 5.0, 1.0)
-
-
-def near_edges():
-    values = [s * e * f for e in EDGES for s in (1, -1) for f in (1.0, 1.0 + 1e-9, 1.0 - 1e-9)]
-    return st.sampled_from(values)
-
-
-#: Any float a message can carry, weighted towards the interesting ones.
-numbers = st.one_of(
-    st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True),
-    st.floats(-10.0, 10.0),
-    near_edges(),
-    st.sampled_from([0.0, -0.0, 5e-324, -5e-324, 1e300, -1e300, math.nan, math.inf, -math.inf]))
-frames = st.one_of(st.sampled_from(['world', 'base_link', '', 'map', 'World', ' world']),
-                   st.text(max_size=8))
-vectors = st.tuples(numbers, numbers, numbers)
+values = numbers(EDGES)
+vectors = st.tuples(values, values, values)
 quaternions = st.one_of(
-    st.tuples(numbers, numbers, numbers, numbers),
+    st.tuples(values, values, values, values),
     st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)),
     st.just((0.0, 0.0, 0.0, 1.0)), st.just((0.0, 0.0, 0.0, 0.0)))
 
 
-def refused_or(check, parse, *args, names_field=True):
-    """Run ``parse``; a refusal must give its reason, an acceptance must pass ``check``.
-
-    A refused message's reason names the field (``<field> is ...`` or
-    ``<field> has ...``); undecodable bytes say what is malformed instead.
-    """
-    try:
-        value = parse(*args)
-    except InvalidMessage as exc:
-        text = str(exc)
-        assert text and (not names_field or ' is ' in text or ' has ' in text), text
-        return None
-    check(value)
-    return value
-
-
-def finite_within(values, limit):
-    assert all(math.isfinite(v) and abs(v) <= limit for v in values), (values, limit)
-
-
 def unit(q):
-    assert all(math.isfinite(c) for c in q) and abs(math.sqrt(sum(c * c for c in q)) - 1) < 1e-9
+    assert all(math.isfinite(c) for c in q) and abs(norm(q) - 1) < 1e-9
 
 
 @SETTINGS
@@ -89,9 +55,8 @@ def test_odometry(frame, child, position, quaternion, velocity, rates):
         finite_within(p, LIMITS.max_abs_position_m)
         unit(q)
         finite_within(v, LIMITS.max_speed_m_s)
-        assert math.sqrt(sum(c * c for c in v)) <= LIMITS.max_speed_m_s
+        assert norm(v) <= LIMITS.max_speed_m_s
         finite_within(w, LIMITS.max_body_rate_rad_s)
-    from quad_common.cdr import encode_odometry
     try:
         data = encode_odometry(7, frame, child, position, quaternion, velocity, rates)
     except (UnicodeEncodeError, ValueError):
@@ -138,7 +103,7 @@ def test_wrench_command(frame, force, torque):
 @given(frames, vectors, vectors)
 def test_disturbance_force(frame, force, torque):
     def check(f):
-        assert math.sqrt(sum(c * c for c in f)) <= 500.0
+        assert norm(f) <= 500.0
     if refused_or(check, force_from_msg, wrench(frame, force, torque), 500.0):
         assert frame in ('world', '') and not any(torque)
 
@@ -153,7 +118,7 @@ def inertia(frame, mass, com=(0.0, 0.0, 0.0), izz=0.0) -> InertiaStamped:
 
 
 @SETTINGS
-@given(frames, numbers, vectors, numbers)
+@given(frames, values, vectors, values)
 def test_mass_estimate(frame, mass, com, izz):
     low, high = VEHICLE.airframe_mass_kg, VEHICLE.max_takeoff_mass_kg
 
@@ -164,7 +129,7 @@ def test_mass_estimate(frame, mass, com, izz):
 
 
 @SETTINGS
-@given(frames, numbers, vectors, numbers)
+@given(frames, values, vectors, values)
 def test_payload_drop(frame, mass, com, izz):
     def check(m):
         assert math.isfinite(m) and 0.0 < m <= VEHICLE.max_payload_kg
@@ -208,7 +173,7 @@ def test_pose(frame, position, quaternion):
 
 joint_names = st.one_of(st.just(['payload_flow']), st.lists(
     st.sampled_from(['payload_flow', '', 'nozzle']), max_size=3))
-flow_points = st.lists(st.tuples(st.lists(numbers, max_size=2), st.integers(-3, 30),
+flow_points = st.lists(st.tuples(st.lists(values, max_size=2), st.integers(-3, 30),
                                  st.integers(0, 999_999_999)), max_size=4)
 
 

@@ -1,0 +1,43 @@
+"""A cascade that fails mid-flight does not take the attitude node with it.
+
+The cascade refuses a non-finite input with ``NonFiniteInputError`` (its
+filters unchanged); the node must publish its last good wrench, count a
+``core_fault`` and go on. The node is built in this process (on a leased
+domain) and its tick is called directly, a NaN body rate reaching the core
+as no validated message could.
+"""
+
+import math
+
+import rclpy
+
+from fo_attitude_controller.node import AttitudeControllerNode
+
+LEVEL = (0.0, 0.0, 0.0, 1.0)
+
+
+def odometry(roll_rate_rad_s):
+    return ((0.0, 0.0, 1.0), LEVEL, (0.0, 0.0, 0.0), (roll_rate_rad_s, 0.0, 0.0))
+
+
+def test_a_failing_cascade_step_holds_the_last_good_wrench(lease):
+    rclpy.init(domain_id=lease.domain_id)
+    try:
+        node = AttitudeControllerNode()
+        published = []
+        node.pub_wrench.publish = lambda msg: published.append(
+            (msg.wrench.force.z, msg.wrench.torque.x))
+        setpoint = (0, (0.1, 0.0, 0.0))          # 0.1 rad of roll
+        thrust = (0, 200.0)
+        node.on_tick(0, 0, (odometry(0.0), setpoint, thrust))
+        node.on_tick(1, 2_000_000, (odometry(0.05), setpoint, thrust))
+        good = published[-1]
+        assert good[0] == 200.0 and good[1] > 0.0
+        node.on_tick(2, 4_000_000, (odometry(math.nan), setpoint, thrust))
+        assert published[-1] == good                     # held, not NaN, no exception
+        assert node.counters['core_faults'] == 1
+        node.on_tick(3, 6_000_000, (odometry(0.05), setpoint, thrust))
+        assert all(math.isfinite(v) for v in published[-1]) and published[-1] != good
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
