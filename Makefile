@@ -2,7 +2,7 @@
 #   make run    set up if needed, fly `airdrop` with fo_ib and pid, print the comparison
 #   make test   set up if needed, colcon build + colcon test + system tests
 #   make bench  every benchmark -> docs/benchmarks.md;  make soak  the 20 min soak run
-#   make fuzz   hostile input on every input topic, 2 min simulated (test/test_fuzz.py)
+#   make fuzz   hostile input on every input topic, 150 s simulated (test/test_fuzz.py)
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 PYTHON ?= python3
@@ -83,10 +83,10 @@ bench-tuning: $(BUILD_STAMP)
 	$(ENV) python bench/bench_tuning.py --full-only --json bench/results/tuning_full.json
 
 # Hostile input on every input topic for QUAD_FUZZ_DURATION_S of simulated flight
-# (default 120 s: about 10 min of fuzzing here, 100,000+ messages): test/test_fuzz.py's oracle, a
+# (default 150 s: about 10 min here, over 100,000 messages): test/test_fuzz.py's oracle, a
 # fuzzed lockstep run's odometry equal to a clean one's. QUAD_FUZZ_SEED picks the seed.
 fuzz: $(BUILD_STAMP)
-	$(ENV) QUAD_FUZZ_DURATION_S=$${QUAD_FUZZ_DURATION_S:-120} python -m pytest -q -s -p no:cacheprovider test/test_fuzz.py
+	$(ENV) QUAD_FUZZ_DURATION_S=$${QUAD_FUZZ_DURATION_S:-150} python -m pytest -q -s -p no:cacheprovider test/test_fuzz.py
 
 clean:
 	rm -rf build install log $(BENCH_SITE)

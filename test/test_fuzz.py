@@ -19,7 +19,7 @@ the real sample: the copy must not displace it). It requires
   (odometry of ticks a 100 Hz node does not compute at is skipped unread by
   it, which the count models).
 
-``make fuzz`` runs the same test for ``QUAD_FUZZ_DURATION_S`` (120 s by
+``make fuzz`` runs the same test for ``QUAD_FUZZ_DURATION_S`` (150 s by
 default) of simulated flight; ``QUAD_FUZZ_SEED`` picks the seed. Both print
 the seed, the message counts and the rate.
 """
@@ -32,6 +32,7 @@ import re
 import time
 
 import pytest
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 
@@ -39,7 +40,7 @@ from quad_common import topics
 from quad_common.config import load_schedule, load_vehicle
 from quad_common.conversions import stamp_to_ns
 from quad_common.isolation import RosTestHarness
-from quad_common.qos import CLOCK_QOS, EVENT_QOS, STREAM_QOS
+from quad_common.qos import EVENT_QOS, STREAM_QOS
 
 from quad_sim.bag import open_bag
 from quad_sim.fuzz import INPUT_TOPICS, MESSAGE_TYPES, STREAM_TOPICS, HostileMessages
@@ -54,9 +55,11 @@ DURATION_S = LONG_S or 8.0
 FUZZ_FROM_S = 0.1
 #: Stop this much sim time before the end, so that the last messages arrive in time.
 FUZZ_MARGIN_S = 0.5
-#: Invalid messages per batch and wall time between batches: ~300 messages/s.
-BATCH = 6
-BATCH_PERIOD_S = 0.02
+#: Invalid messages per batch, one batch every BATCH_EVERY_TICKS of simulated time
+#: (600 per simulated second): paced by the run's clock, so a seed gives the same
+#: messages with the same stamps at the same ticks on any machine.
+BATCH = 12
+BATCH_EVERY_TICKS = 10
 ECHO_EVERY = 7
 SCENARIO_ARGS = ('constant_mass', '--controller', 'fo_ib', '--duration', f'{DURATION_S:g}',
                  '--no-report')
@@ -67,6 +70,13 @@ NODES = ('quad_sim', 'position_controller', 'attitude_controller', 'mass_estimat
 
 def _qos(topic):
     return STREAM_QOS if topic in STREAM_TOPICS else EVENT_QOS
+
+
+#: The fuzzer's own subscriptions keep every sample even when it falls behind the
+#: run (a dropped /clock would drop a batch, a dropped sample change the echoes).
+KEEP_UP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20_000,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
 
 
 class Fuzzer(RosTestHarness):
@@ -86,18 +96,22 @@ class Fuzzer(RosTestHarness):
             collections.Counter)
         self._seen = collections.Counter()
         self._pending_echo: dict[str, tuple] = {}
-        self.echoing = False
-        self.node.create_subscription(Clock, topics.CLOCK, self._on_clock, CLOCK_QOS)
+        self.fuzz_until_ns = -1
+        self.fuzzing = False           # sending invalid messages and copies
+        self.node.create_subscription(Clock, topics.CLOCK, self._on_clock, KEEP_UP_QOS)
         for topic in STREAM_TOPICS:
             self.node.create_subscription(
                 MESSAGE_TYPES[topic], topic,
-                lambda data, topic=topic: self._on_stream(topic, data), STREAM_QOS, raw=True)
+                lambda data, topic=topic: self._on_stream(topic, data), KEEP_UP_QOS, raw=True)
 
     def _on_clock(self, msg):
         self.sim_ns = max(self.sim_ns, stamp_to_ns(msg.clock))
-        if not self.echoing:
+        if not self.fuzzing or self.sim_ns >= self.fuzz_until_ns:
+            self.fuzzing = False
             self._pending_echo.clear()
             return
+        if (self.sim_ns // SCHEDULE.tick_ns) % BATCH_EVERY_TICKS == 0:
+            self.publish_batch(self.sim_ns)
         # A tick after a sample's own: every consumer has taken the real one.
         for topic, (stamp_ns, msg) in list(self._pending_echo.items()):
             if stamp_ns < self.sim_ns:
@@ -123,9 +137,8 @@ class Fuzzer(RosTestHarness):
                 continue
             self.expected[node] += 1
 
-    def publish_batch(self) -> None:
-        """``BATCH`` invalid messages on topics drawn in turn, near the newest tick."""
-        now_ns = max(self.sim_ns, 0)
+    def publish_batch(self, now_ns: int) -> None:
+        """``BATCH`` invalid messages on topics drawn at random, near tick ``now_ns``."""
         names = list(INPUT_TOPICS)
         for _ in range(BATCH):
             topic = names[int(self.hostile.rng.integers(len(names)))]
@@ -135,7 +148,7 @@ class Fuzzer(RosTestHarness):
 
     def _on_stream(self, topic: str, data: bytes) -> None:
         """Keep every ECHO_EVERY-th real sample, to echo once the next tick is seen."""
-        if not self.echoing or data in self.sent_bytes[topic] or topic in self._pending_echo:
+        if not self.fuzzing or data in self.sent_bytes[topic] or topic in self._pending_echo:
             return
         self._seen[topic] += 1
         if self._seen[topic] % ECHO_EVERY:
@@ -208,13 +221,11 @@ def test_fuzzed_run_flies_exactly_like_a_clean_one(tmp_path, clean_odometry):
         fuzzer = Fuzzer(domain, SEED)
         assert fuzzer.spin_until(fuzzer.matched, 60.0), (tmp_path / 'run.log').read_text()
         assert fuzzer.wait_for_sim(int(FUZZ_FROM_S * 1e9)), (tmp_path / 'run.log').read_text()
-        fuzzer.echoing = True
         start_wall = time.monotonic()
-        end_ns = int((DURATION_S - FUZZ_MARGIN_S) * 1e9)
-        while fuzzer.sim_ns < end_ns and run.poll() is None:
-            fuzzer.publish_batch()
-            fuzzer.spin_for(BATCH_PERIOD_S)
-        fuzzer.echoing = False
+        fuzzer.fuzz_until_ns = int((DURATION_S - FUZZ_MARGIN_S) * 1e9)
+        fuzzer.fuzzing = True          # from here on, the clock's callback fuzzes
+        while fuzzer.fuzzing and run.poll() is None:
+            fuzzer.spin_for(0.1)
         fuzz_wall_s = time.monotonic() - start_wall
         code = run.wait(300)
     finally:
