@@ -17,9 +17,10 @@ from hypothesis import HealthCheck, settings, strategies as st
 
 from quad_common.conversions import InvalidMessage
 
-#: Examples per property; derandomized, so CI draws the same ones every run.
+#: Examples per property; derandomized, so CI draws the same ones every run, and
+#: no example database (nothing written beside the sources).
 EXAMPLES = 300
-SETTINGS = settings(max_examples=EXAMPLES, derandomize=True, deadline=None,
+SETTINGS = settings(max_examples=EXAMPLES, derandomize=True, database=None, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
 SPECIAL = (0.0, -0.0, 5e-324, -5e-324, 2.2250738585072014e-308, 1e300, -1e300,
            math.nan, math.inf, -math.inf)
