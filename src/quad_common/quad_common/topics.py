@@ -86,6 +86,12 @@ CONTRACT_TOPICS: tuple[TopicSpec, ...] = (
 
 TOPIC_TYPES: dict[str, str] = {spec.absolute: spec.type_name for spec in CONTRACT_TOPICS}
 
+#: Commands and events (DESIGN.md section 3): stamped with the time they take
+#: effect, a zero stamp meaning "at the next tick". Every other stamped topic
+#: is a stream whose stamp is the tick it belongs to.
+EVENT_TOPICS = (SETPOINT_POSE, SETPOINT_TRAJECTORY, PAYLOAD_DROP, PAYLOAD_FLOW,
+                DISTURBANCE_FORCE)
+
 # Payload flow: the joint name the simulator looks for (DESIGN.md section 3).
 PAYLOAD_FLOW_JOINT = 'payload_flow'
 ROTOR_JOINT_NAMES = ('rotor_1', 'rotor_2', 'rotor_3', 'rotor_4')

@@ -89,8 +89,7 @@ MESSAGE_TYPES = {
 }
 
 #: Stream topics: their consumers gate them by stamp (quad_common.lockstep).
-STREAM_TOPICS = (topics.ODOM, topics.MASS_ESTIMATE, topics.ATTITUDE_SETPOINT,
-                 topics.THRUST_SETPOINT, topics.POSITION_CTRL_ALTITUDE_TERMS, topics.WRENCH_CMD)
+STREAM_TOPICS = tuple(t for t in INPUT_TOPICS if t not in topics.EVENT_TOPICS)
 
 
 def _time(stamp_ns: int) -> Time:

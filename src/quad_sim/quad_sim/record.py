@@ -45,8 +45,10 @@ Log time (the MCAP ``log_time`` that replay schedules by)
     the node's own sim clock lag a tick at random, and two runs of one
     scenario record identical log times. An event published ahead of its
     effect time is therefore logged at its effect time (when replay delivers
-    it). A zero stamp ("at the next tick"), an unreadable one or a message
-    without a stamp gets the receive time.
+    it). A zero stamp on an event topic ("at the next tick"), an unreadable
+    one or a message without a stamp gets the receive time; on any other
+    topic a zero stamp is t = 0 (the first tick's ``/clock`` and odometry,
+    which a recorder that is a tick behind would otherwise log late).
 
     ``receive`` (what ``auto`` picks otherwise; what rosbag2 records): the
     receive time on the node's clock: with ``use_sim_time`` the sim time
@@ -96,7 +98,7 @@ from quad_common.config import ConfigError
 from quad_common.node_base import (MODES, STEADY_CLOCK, ThrottledLog, declare_realtime_priority,
                                    run_node)
 from quad_common.params import declare, reject_unknown_overrides
-from quad_common.topics import TOPIC_TYPES
+from quad_common.topics import EVENT_TOPICS, TOPIC_TYPES, absolute
 
 from quad_sim.bag.msgdefs import (
     DELIMITER,
@@ -153,8 +155,24 @@ def starts_with_stamp(type_name: str) -> bool:
     return False
 
 
-def leading_stamp_ns(data: bytes) -> int:
-    """The time (ns) a CDR message starts with; 0 if it cannot be read or is negative.
+def stamp_log_time_ns(data: bytes, zero_means_next_tick: bool) -> Optional[int]:
+    """The log time a stamped message gets under ``log_time: stamp``; None: its receive time.
+
+    Its stamp, unless unreadable, or zero on a topic where zero means "at the
+    next tick" (an event typed in a terminal): on a stream, stamp 0 is t = 0.
+    """
+    stamp_ns = leading_stamp_ns(data)
+    if stamp_ns == 0 and zero_means_next_tick:
+        return None
+    return stamp_ns
+
+
+#: Recorded names of the event topics (a zero stamp there means "at the next tick").
+EVENT_TOPIC_NAMES = frozenset(absolute(name) for name in EVENT_TOPICS)
+
+
+def leading_stamp_ns(data: bytes) -> Optional[int]:
+    """The time (ns) a CDR message starts with; None if it cannot be read or is negative.
 
     Parameters
     ----------
@@ -164,10 +182,10 @@ def leading_stamp_ns(data: bytes) -> int:
         4-byte encapsulation header (plain CDR, either byte order).
     """
     if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
-        return 0
+        return None
     sec, nanosec = (_STAMP_LE if data[1] else _STAMP_BE).unpack_from(data, 4)
     if sec < 0 or nanosec >= 1_000_000_000:
-        return 0
+        return None
     return sec * 1_000_000_000 + nanosec
 
 
@@ -242,13 +260,16 @@ class _Topic:
     message info along with the raw bytes.
     """
 
-    __slots__ = ('node', 'name', 'type_name', 'stamped', 'declared', 'count', 'subscription')
+    __slots__ = ('node', 'name', 'type_name', 'stamped', 'zero_means_next_tick', 'declared',
+                 'count', 'subscription')
 
     def __init__(self, node: 'BagRecorderNode', name: str, type_name: str):
         self.node = node
         self.name = name
         self.type_name = type_name
         self.stamped = starts_with_stamp(type_name)
+        # On an event topic a zero stamp means "at the next tick"; elsewhere it is t = 0.
+        self.zero_means_next_tick = name in EVENT_TOPIC_NAMES
         self.declared = False  # added to the bag (at the first message, or at close)
         self.count = 0
         self.subscription = None
@@ -424,8 +445,9 @@ class BagRecorderNode(Node):
         """Write one received message (the subscriptions' callback)."""
         if not topic.declared:
             self._declare(topic)
-        stamp_ns = leading_stamp_ns(data) if self.log_time == 'stamp' and topic.stamped else 0
-        if stamp_ns:
+        stamp_ns = (stamp_log_time_ns(data, topic.zero_means_next_tick)
+                    if self.log_time == 'stamp' and topic.stamped else None)
+        if stamp_ns is not None:
             log_ns = publish_ns = stamp_ns
         else:
             log_ns = self._receive_ns(info)

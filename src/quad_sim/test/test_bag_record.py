@@ -29,7 +29,8 @@ from quad_common.qos import CLOCK_QOS, EVENT_QOS, STREAM_QOS
 from quad_common.isolation import RosTestHarness, find_executable, start_node
 
 from quad_sim.bag.reader import open_bag
-from quad_sim.record import leading_stamp_ns, parse_topic_requests, starts_with_stamp
+from quad_sim.record import (EVENT_TOPIC_NAMES, leading_stamp_ns, parse_topic_requests,
+                             stamp_log_time_ns, starts_with_stamp)
 
 TICK_NS = 2_000_000                 # 500 Hz
 T0_NS = 3_000_000_000               # first tick (non-zero: a zero stamp means "next tick")
@@ -134,8 +135,23 @@ def test_stamp_is_read_from_the_wire_bytes():
     assert not starts_with_stamp('std_msgs/msg/Float64')
     big_endian = b'\x00\x00\x00\x00' + (12).to_bytes(4, 'big') + (345).to_bytes(4, 'big')
     assert leading_stamp_ns(big_endian) == t
-    assert leading_stamp_ns(b'\x00\x01\x00\x00\xff\xff\xff\xff\x00\x00\x00\x00') == 0  # < 0
-    assert leading_stamp_ns(b'\x00\x01') == 0
+    assert leading_stamp_ns(b'\x00\x01\x00\x00\xff\xff\xff\xff\x00\x00\x00\x00') is None  # < 0
+    assert leading_stamp_ns(b'\x00\x01') is None
+    assert leading_stamp_ns(serialize_message(clock_msg(0))) == 0      # t = 0 is a time
+
+
+def test_a_zero_stamp_is_t0_on_a_stream_and_the_next_tick_on_an_event_topic():
+    # A recorder a tick behind once logged the first /clock and odometry (stamp 0)
+    # at its receive time, after the second tick's: the bag's order was wrong.
+    from rclpy.serialization import serialize_message
+    zero_clock = serialize_message(clock_msg(0))
+    assert stamp_log_time_ns(zero_clock, zero_means_next_tick=False) == 0
+    assert stamp_log_time_ns(zero_clock, zero_means_next_tick=True) is None
+    assert stamp_log_time_ns(b'\x00\x01', zero_means_next_tick=False) is None
+    assert EVENT_TOPIC_NAMES == {topics.absolute(name) for name in (
+        topics.SETPOINT_POSE, topics.SETPOINT_TRAJECTORY, topics.PAYLOAD_DROP,
+        topics.PAYLOAD_FLOW, topics.DISTURBANCE_FORCE)}
+    assert topics.absolute(topics.ODOM) not in EVENT_TOPIC_NAMES
 
 
 def test_topic_arguments():
