@@ -260,3 +260,16 @@ def test_fuzzed_run_flies_exactly_like_a_clean_one(tmp_path, clean_odometry):
         assert counters[node]['rejected_messages'] == fuzzer.expected[node], \
             (node, counters[node], fuzzer.expected[node])
     assert counters['quad_sim']['failsafe_activations'] == 0
+
+    # Each node named the second publisher on each stream topic it reads.
+    readers = {topics.ODOM: ('position_controller', 'attitude_controller', 'mass_estimator'),
+               topics.MASS_ESTIMATE: ('position_controller',),
+               topics.ATTITUDE_SETPOINT: ('attitude_controller',),
+               topics.THRUST_SETPOINT: ('attitude_controller',),
+               topics.POSITION_CTRL_ALTITUDE_TERMS: ('mass_estimator',),
+               topics.WRENCH_CMD: ('quad_sim',)}
+    for topic, nodes in readers.items():
+        for node in nodes:
+            log = (tmp_path / 'logs' / f'{node}.log').read_text()
+            assert f'2 publishers on {topics.absolute(topic)} (' in log and '/quad/fuzzer' in log, \
+                (node, topic)

@@ -28,7 +28,9 @@ its deadline); the first valid message per stamp wins and a later one with
 the same stamp is refused (``header.stamp`` and "the first per stamp wins"
 in the log line); and a valid input stamped before the newest valid
 message of its input and (lockstep) the newest tick computed is refused as
-out of time order. Each refusal is counted in ``rejected_messages``. A
+out of time order. What they cannot stop, a foreign valid message that
+arrives before the real one, the node makes visible: it names a second
+publisher on a stream topic it reads in one warning (:class:`PublisherWatch`). Each refusal is counted in ``rejected_messages``. A
 message that arrives after a missed deadline released its tick is kept as
 the newest value, counted in ``late_inputs`` and logged. A zero stamp on a
 stream input is a stamp like any other (a stream has no "next tick"), so
@@ -91,6 +93,44 @@ class ThrottledLog:
             self._last[key] = (last, suppressed + 1)
 
 
+class PublisherWatch:
+    """Says, once per topic and count, when a stream input has more than one publisher.
+
+    Every stream topic of the contract has one producer. A second publisher
+    is foreign (a test tool, a replayed bag, a stray script) or a restarted
+    producer whose predecessor has not left the graph yet. Its invalid,
+    duplicate and stale messages are refused anyway (:meth:`TickGate.offer`),
+    but a valid message of it that arrives before the real one wins a tick,
+    and nothing in a message says who sent it: so the node names it in its
+    log. ``check`` runs on a slow steady timer; it reads the graph cache.
+    """
+
+    def __init__(self, node: Node, log: 'ThrottledLog'):
+        self._node = node
+        self._log = log
+        self._subscriptions: dict[str, Any] = {}
+        self._reported: dict[str, int] = {}
+
+    def add(self, topic: str, subscription) -> None:
+        """Watch ``subscription`` of ``topic``."""
+        self._subscriptions[topic] = subscription
+
+    def check(self) -> None:
+        """Log each watched topic whose publisher count rose above one (and above the last)."""
+        for topic, subscription in self._subscriptions.items():
+            count = subscription.get_publisher_count()
+            if count <= max(1, self._reported.get(topic, 1)):
+                continue
+            self._reported[topic] = count
+            name = self._node.resolve_topic_name(topic)
+            nodes = sorted(f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                           for info in self._node.get_publishers_info_by_topic(name))
+            self._log.warn(f'publishers:{topic}:{count}', (
+                f'{count} publishers on {name} ({", ".join(nodes)}): the topic has one '
+                'producer, and a valid message from any other can win a tick (a message '
+                'does not say who sent it)'))
+
+
 class TickedNode(Node):
     """Base class: parameters ``mode`` and ``config_dir``, schedule, inputs, summary."""
 
@@ -132,6 +172,7 @@ class TickedNode(Node):
         self._on_accepted: dict[str, Callable[[int, Any], None]] = {}
         self._outputs: dict[str, Any] = {}
         self._ready_timer = None
+        self.publisher_watch = PublisherWatch(self, self.throttled)
 
     # -- set-up ----------------------------------------------------------
     @property
@@ -148,6 +189,7 @@ class TickedNode(Node):
         self._last_valid = [None] * len(rules)
         self._newest_valid_ns = [-1] * len(rules)
         self.every_ticks = every_ticks
+        self.create_timer(1.0, self.publisher_watch.check, clock=STEADY_CLOCK)
         if self.lockstep:
             # Deadlines are wall-clock: a steady timer, not a sim-time one.
             self.create_timer(0.05, self._check_deadlines, clock=STEADY_CLOCK)
@@ -172,6 +214,8 @@ class TickedNode(Node):
             self._on_input(name, topic, parse, msg)
         self._input_subscriptions[name] = (
             topic, self.create_subscription(msg_type, topic, callback, qos))
+        if qos is STREAM_QOS:
+            self.publisher_watch.add(topic, self._input_subscriptions[name][1])
 
     def create_output(self, msg_type, topic: str, qos=STREAM_QOS):
         """A publisher whose matching the readiness check can require."""
@@ -214,6 +258,7 @@ class TickedNode(Node):
             self._offer(name, stamp_ns, value)
         self._input_subscriptions[name] = (topics.ODOM, self.create_subscription(
             Odometry, topics.ODOM, callback, STREAM_QOS, raw=True))
+        self.publisher_watch.add(topics.ODOM, self._input_subscriptions[name][1])
 
     # -- input path ------------------------------------------------------
     def reject(self, topic: str, reason: str) -> None:

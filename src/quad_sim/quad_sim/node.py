@@ -88,8 +88,8 @@ from quad_common.conversions import (InvalidMessage, clock_msg, force_from_msg,
 from quad_common.limits import MAX_STREAM_LEAD_S, InputLimits
 from quad_common.lockstep import (Arrival, InputRule, OutOfOrderEvent, TickGate, duplicate_stamp,
                                   out_of_order)
-from quad_common.node_base import (MODES, STEADY_CLOCK, ThrottledLog, declare_realtime_priority,
-                                   run_node)
+from quad_common.node_base import (MODES, STEADY_CLOCK, PublisherWatch, ThrottledLog,
+                                   declare_realtime_priority, run_node)
 from quad_common.params import declare, reject_unknown_overrides
 from quad_common.qos import CLOCK_QOS, EVENT_QOS, LATCHED_QOS, STREAM_QOS
 from quad_common.readiness import LinkCheck, parse_subscriber_counts, ready_topic_of
@@ -208,6 +208,9 @@ class QuadSimNode(Node):
                                                      STREAM_QOS)
         self.sub_wrench = self.create_subscription(WrenchStamped, topics.WRENCH_CMD,
                                                    self._on_wrench, STREAM_QOS)
+        self.publisher_watch = PublisherWatch(self, self.throttled)
+        self.publisher_watch.add(topics.WRENCH_CMD, self.sub_wrench)
+        self.create_timer(1.0, self.publisher_watch.check, clock=STEADY_CLOCK)
         self.events_expected: Optional[int] = None
         self.events_received = 0
         self.create_subscription(UInt32, topics.PLAYER_PUBLISHED_EVENTS, self._on_player_count,
