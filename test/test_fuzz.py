@@ -261,15 +261,12 @@ def test_fuzzed_run_flies_exactly_like_a_clean_one(tmp_path, clean_odometry):
             (node, counters[node], fuzzer.expected[node])
     assert counters['quad_sim']['failsafe_activations'] == 0
 
-    # Each node named the second publisher on each stream topic it reads.
-    readers = {topics.ODOM: ('position_controller', 'attitude_controller', 'mass_estimator'),
-               topics.MASS_ESTIMATE: ('position_controller',),
-               topics.ATTITUDE_SETPOINT: ('attitude_controller',),
-               topics.THRUST_SETPOINT: ('attitude_controller',),
-               topics.POSITION_CTRL_ALTITUDE_TERMS: ('mass_estimator',),
-               topics.WRENCH_CMD: ('quad_sim',)}
-    for topic, nodes in readers.items():
-        for node in nodes:
+    # Each node named the second publisher on each stream topic it reads as an input
+    # (the attitude controller reads m_hat outside its inputs, for its failsafe only).
+    for topic in STREAM_TOPICS:
+        for node in INPUT_TOPICS[topic]:
+            if (topic, node) == (topics.MASS_ESTIMATE, 'attitude_controller'):
+                continue
             log = (tmp_path / 'logs' / f'{node}.log').read_text()
             assert f'2 publishers on {topics.absolute(topic)} (' in log and '/quad/fuzzer' in log, \
                 (node, topic)

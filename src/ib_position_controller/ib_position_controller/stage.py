@@ -30,7 +30,7 @@ from typing import Any, Mapping, NamedTuple, Optional, Sequence
 
 from quad_common.config import ConfigError, VehicleParams
 from quad_common.lockstep import EventQueue, OutOfOrderEvent
-from quad_common.limits import MAX_ACCELERATION_M_S2, MAX_SPEED_M_S
+from quad_common.limits import MAX_ACCELERATION_M_S2, MAX_SPEED_M_S, norm_beyond
 from quad_common.param_spec import ParamSpec
 from quad_common.rotations import (NotUnitQuaternion, quaternion_to_euler,
                                    rotate_body_to_world, unit_quaternion)
@@ -209,10 +209,9 @@ def _finite(field: str, values: Sequence[float], size: int) -> tuple[float, ...]
 
 def _plausible_norm(field: str, values: tuple, limit: float, unit: str) -> None:
     """InvalidSetpoint naming ``field`` if the norm of ``values`` exceeds ``limit``."""
-    norm = math.sqrt(sum(v * v for v in values))
-    if norm > limit:
-        raise InvalidSetpoint(f'{field} has norm {norm:g} {unit} (beyond the plausible '
-                              f'{limit:g} {unit}, quad_common.limits)')
+    problem = norm_beyond(field, values, limit, unit)
+    if problem is not None:
+        raise InvalidSetpoint(problem)
 
 
 def yaw_from_quaternion(field: str, quaternion_xyzw) -> float:

@@ -20,7 +20,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from quad_common.cdr import CdrError, decode_odometry, encode_odometry
-from quad_common.limits import InputLimits
+from quad_common.limits import InputLimits, norm_beyond
 from quad_common.rotations import NotUnitQuaternion, unit_quaternion
 from quad_common.topics import BODY_FRAME, ROTOR_JOINT_NAMES, WORLD_FRAME
 
@@ -91,10 +91,9 @@ def require_within(field: str, values: Sequence[float], limit: float, unit: str)
 
 def require_norm_within(field: str, values: Sequence[float], limit: float, unit: str) -> None:
     """Raise InvalidMessage unless the Euclidean norm of ``values`` is at most ``limit``."""
-    norm = math.sqrt(sum(v * v for v in values))
-    if not norm <= limit:
-        raise InvalidMessage(f'{field} has norm {norm:g} {unit} (beyond the plausible '
-                             f'{limit:g} {unit})')
+    problem = norm_beyond(field, values, limit, unit)
+    if problem is not None:
+        raise InvalidMessage(problem)
 
 
 def _xyz(v) -> tuple[float, float, float]:

@@ -20,7 +20,9 @@ field, the value and the limit in the text, like every other refusal
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Optional
 
 from quad_common.config import VehicleParams
 
@@ -49,6 +51,14 @@ MAX_ABS_ALTITUDE_TERM = 1e6
 #: (2-4 ms); a message a second ahead is no sample of this run, and in
 #: lockstep it would open ticks whose inputs never come.
 MAX_STREAM_LEAD_S = 1.0
+
+
+def norm_beyond(field: str, values, limit: float, unit: str) -> Optional[str]:
+    """The refusal text of a vector whose Euclidean norm exceeds ``limit``; None if within."""
+    norm = math.sqrt(sum(v * v for v in values))
+    if norm <= limit:
+        return None
+    return f'{field} has norm {norm:g} {unit} (beyond the plausible {limit:g} {unit})'
 
 
 @dataclass(frozen=True)

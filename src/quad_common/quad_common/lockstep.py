@@ -44,6 +44,9 @@ from dataclasses import dataclass, field
 from typing import Any, Generic, Iterable, Optional, Sequence, TypeVar
 
 from quad_common.config import Schedule
+from quad_common.limits import MAX_STREAM_LEAD_S
+
+MAX_STREAM_LEAD_NS = round(MAX_STREAM_LEAD_S * 1e9)
 
 T = TypeVar('T')
 
@@ -65,8 +68,6 @@ class Arrival(enum.Enum):
     OUT_OF_ORDER = 'out_of_order'
     #: A valid message for a stamp that already has one: the first stays, this is refused.
     DUPLICATE = 'duplicate'
-    #: A message the caller refused (``None``): not buffered, answers nothing.
-    REFUSED = 'refused'
 
 
 def out_of_order(stamp_ns: int, newer: str) -> str:
@@ -78,6 +79,18 @@ def duplicate_stamp(stamp_ns: int) -> str:
     """The refusal text of a second valid message for a stamp (the first one stays)."""
     return (f'header.stamp is {stamp_ns * 1e-9:.6f} s: a valid message with this stamp '
             'was taken already (the first per stamp wins)')
+
+
+def lead_refusal(stamp_ns: int, now_ns: int, clock: str) -> Optional[str]:
+    """The refusal text of a stream message stamped too far ahead of ``now_ns``; None if not.
+
+    ``MAX_STREAM_LEAD_S`` (:mod:`quad_common.limits`) is how far ahead of its
+    receiver's clock a producer's stamp can be; ``clock`` names that clock.
+    """
+    if stamp_ns <= now_ns + MAX_STREAM_LEAD_NS:
+        return None
+    return (f'header.stamp is {stamp_ns * 1e-9:.6f} s: more than {MAX_STREAM_LEAD_S:g} s '
+            f'after {clock}, {now_ns * 1e-9:.6f} s')
 
 
 class OutOfOrderEvent(ValueError):
@@ -158,14 +171,11 @@ class _Buffer:
     stamps: list[int] = field(default_factory=list)
     messages: list[Any] = field(default_factory=list)
 
-    def insert(self, stamp_ns: int, message: Any) -> bool:
-        """Insert by stamp; a repeated stamp keeps the first (returns False)."""
+    def insert(self, stamp_ns: int, message: Any) -> None:
+        """Insert by stamp (the caller has refused a stamp that is already here)."""
         i = bisect.bisect_left(self.stamps, stamp_ns)
-        if i < len(self.stamps) and self.stamps[i] == stamp_ns:
-            return False
         self.stamps.insert(i, stamp_ns)
         self.messages.insert(i, message)
-        return True
 
     def has(self, stamp_ns: int) -> bool:
         i = bisect.bisect_left(self.stamps, stamp_ns)
@@ -240,10 +250,10 @@ class TickGate:
         publisher), so the rules keep a foreign publisher on the topic from
         deciding what a tick computes:
 
-        - ``message`` None stands for a message the caller refused
-          (invalid): it answers nothing, not even its own stamp, and opens
-          no tick (:attr:`Arrival.REFUSED`). A producer that sends only
-          invalid messages therefore costs its consumer a missed deadline.
+        - Only valid messages are offered: one the caller refused (invalid)
+          answers nothing, not even its own stamp, and opens no tick. A
+          producer that sends only invalid messages therefore costs its
+          consumer a missed deadline.
         - The first valid message per stamp wins: a second one is refused,
           counted in :attr:`duplicate_inputs` (:attr:`Arrival.DUPLICATE`).
         - A valid message stamped before both the newest valid message of
@@ -253,8 +263,6 @@ class TickGate:
           deadline) is counted in :attr:`late_inputs` and kept only as the
           newest value (:attr:`Arrival.LATE`).
         """
-        if message is None:
-            return Arrival.REFUSED
         i = self._index[name]
         rule = self.rules[i]
         arrival = Arrival.ON_TIME

@@ -60,8 +60,9 @@ from quad_common.config import ConfigError, load_schedule, load_vehicle
 from quad_common import scheduling, topics
 from quad_common.cdr import CdrError, stamp_ns_of
 from quad_common.conversions import InvalidMessage, odometry_from_bytes, received_stamp_ns
-from quad_common.limits import MAX_STREAM_LEAD_S, InputLimits
-from quad_common.lockstep import Arrival, InputRule, TickGate, duplicate_stamp, out_of_order
+from quad_common.limits import InputLimits
+from quad_common.lockstep import (MAX_STREAM_LEAD_NS, Arrival, InputRule, TickGate,
+                                  duplicate_stamp, lead_refusal, out_of_order)
 from quad_common.params import declare
 from quad_common.qos import LATCHED_QOS, STREAM_QOS
 from quad_common.readiness import READY_TOPIC, LinkCheck, parse_subscriber_counts
@@ -158,7 +159,7 @@ class TickedNode(Node):
         self.schedule = load_schedule(f'{config_dir}/schedule.yaml' if config_dir else None)
         #: What this node's inputs must stay within (quad_common.limits).
         self.limits = InputLimits.for_vehicle(self.vehicle)
-        self._max_lead_ns = round(MAX_STREAM_LEAD_S * 1e9)
+        self._lead_bound_ns = -1     # stamps up to this are within the lead (_too_far_ahead)
         if self.mode == 'lockstep':
             self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
         self.throttled = ThrottledLog(self.get_logger())
@@ -281,27 +282,32 @@ class TickedNode(Node):
         """Refuse a stream message stamped beyond MAX_STREAM_LEAD_S after this node's clock.
 
         Before the node's clock has started (lockstep: no /clock yet) nothing is refused.
+        The clock is read only for a stamp past the bound of the last reading (the
+        clock never goes back), so the 500 Hz inputs rarely pay for it.
         """
+        if stamp_ns <= self._lead_bound_ns:
+            return False
         now_ns = self.get_clock().now().nanoseconds
-        if now_ns > 0 and stamp_ns > now_ns + self._max_lead_ns:
-            self.reject(topic, f'header.stamp is {stamp_ns * 1e-9:.6f} s: more than '
-                               f'{MAX_STREAM_LEAD_S:g} s after this node\'s clock, '
-                               f'{now_ns * 1e-9:.6f} s')
-            return True
-        return False
+        if now_ns <= 0:
+            return False
+        self._lead_bound_ns = now_ns + MAX_STREAM_LEAD_NS
+        problem = lead_refusal(stamp_ns, now_ns, "this node's clock")
+        if problem is not None:
+            self.reject(topic, problem)
+        return problem is not None
 
     def _offer(self, name: str, stamp_ns: int, value) -> None:
+        """A valid input (refused ones never get here: they answer nothing)."""
         topic = self._input_subscriptions[name][0]
-        if value is not None and self._too_far_ahead(topic, stamp_ns):
+        if self._too_far_ahead(topic, stamp_ns):
             return
         if self.lockstep:
-            # A refused message (value None) answers nothing: see TickGate.offer.
             arrival = self._gate.offer(name, stamp_ns, value, time.monotonic())
             if arrival is Arrival.OUT_OF_ORDER:
                 self._reject_out_of_order(topic, stamp_ns, self._gate.last_released_tick)
             elif arrival is Arrival.DUPLICATE:
                 self.reject(topic, duplicate_stamp(stamp_ns))
-            elif value is not None and name in self._on_accepted:
+            elif name in self._on_accepted:
                 self._on_accepted[name](stamp_ns, value)
             if arrival is Arrival.LATE:
                 self.throttled.warn(f'late:{topic}', (
@@ -309,7 +315,7 @@ class TickedNode(Node):
                     f'{stamp_ns * 1e-9:.6f} s, after its tick was released at a missed '
                     'deadline; kept as the newest value'))
             self._drain()
-        elif value is not None:
+        else:
             i = self._input_index[name]
             if stamp_ns < self._newest_valid_ns[i]:
                 self._reject_out_of_order(topic, stamp_ns, None, self._newest_valid_ns[i])
@@ -404,7 +410,7 @@ class TickedNode(Node):
             if outputs_finite(out):
                 return out
             problem = f'non-finite output {out!r}'
-        self.counters['core_faults'] = self.counters.get('core_faults', 0) + 1
+        self.counters['core_faults'] += 1
         self.throttled.warn(f'core:{what}', f'{what}: {problem}; holding the last good output')
         return None
 

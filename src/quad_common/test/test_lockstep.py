@@ -3,8 +3,8 @@
 import pytest
 
 from quad_common.config import Schedule
-from quad_common.lockstep import (Arrival, EventQueue, InputRule, Offset, OutOfOrderEvent,
-                                  TickGate)
+from quad_common.lockstep import (MAX_STREAM_LEAD_NS, Arrival, EventQueue, InputRule, Offset,
+                                  OutOfOrderEvent, TickGate, lead_refusal)
 
 SCHEDULE = Schedule(tick_period_s=0.002, physics_substeps=2, attitude_every_ticks=1,
                     position_every_ticks=5, estimator_every_ticks=5, truth_every_ticks=10,
@@ -147,24 +147,12 @@ def test_the_first_valid_message_per_stamp_wins():
     assert gate.duplicate_inputs == 2
 
 
-def test_a_refused_message_answers_no_tick_and_opens_none():
-    gate = attitude_gate()
-    gate.offer('setpoint', t(0), 'sp0', 0.0)
-    # Invalid odometry (None) stamped at tick 0 and far ahead: no tick opens.
-    assert gate.offer('odom', t(0), None, 0.0) is Arrival.REFUSED
-    assert gate.offer('odom', t(10_000), None, 0.0) is Arrival.REFUSED
-    assert gate.pending_ticks == () and gate.poll(0.0) == []
-    gate.offer('odom', t(0), 'o0', 0.0)
-    assert gate.poll(0.0)[0].inputs == ('o0', 'sp0')
-    # An invalid setpoint at tick 5 does not release tick 5: it waits for a valid one.
-    for k in range(1, 6):
-        gate.offer('odom', t(k), f'o{k}', 0.0)
-    assert gate.offer('setpoint', t(5), None, 0.0) is Arrival.REFUSED
-    assert [r.tick for r in gate.poll(0.0)] == [1, 2, 3, 4]
-    assert gate.waiting_for() == ('setpoint',)
-    gate.offer('setpoint', t(5), 'sp5', 0.0)
-    assert gate.poll(0.0)[0].inputs == ('o5', 'sp5')
-    assert gate.missed_deadlines == 0
+def test_a_stream_message_far_ahead_of_the_clock_is_refused_with_its_lead():
+    # Refused (invalid) messages are never offered to the gate; one from the far future
+    # would open every tick up to its stamp, whose inputs never come.
+    assert lead_refusal(t(10) + MAX_STREAM_LEAD_NS, t(10), 'the clock') is None
+    text = lead_refusal(t(10) + MAX_STREAM_LEAD_NS + 1, t(10), 'the clock')
+    assert text == ('header.stamp is 1.020000 s: more than 1 s after the clock, 0.020000 s')
 
 
 def test_history_is_pruned():
@@ -216,8 +204,6 @@ def test_inputs_out_of_time_order_are_refused_late_ones_kept():
     assert gate.out_of_order_inputs == 1
     gate.offer('odom', t(6), 'o6', 0.0)
     assert gate.poll(0.0)[0].inputs == ('o6', 'sp5')
-    # A refused (None) message is never "out of order": it was refused already.
-    assert gate.offer('odom', t(2), None, 0.0) is Arrival.REFUSED
     assert gate.out_of_order_inputs == 1
 
 

@@ -85,9 +85,9 @@ from quad_common.conversions import (InvalidMessage, clock_msg, force_from_msg,
                                      inertia_msg, odometry_bytes, payload_drop_from_msg,
                                      payload_flow_from_msg, received_stamp_ns, rotor_speeds_msg,
                                      stamp_to_ns, wrench_command_from_msg, wrench_msg)
-from quad_common.limits import MAX_STREAM_LEAD_S, InputLimits
+from quad_common.limits import InputLimits
 from quad_common.lockstep import (Arrival, InputRule, OutOfOrderEvent, TickGate, duplicate_stamp,
-                                  out_of_order)
+                                  lead_refusal, out_of_order)
 from quad_common.node_base import (MODES, STEADY_CLOCK, PublisherWatch, ThrottledLog,
                                    declare_realtime_priority, run_node)
 from quad_common.params import declare, reject_unknown_overrides
@@ -249,15 +249,16 @@ class QuadSimNode(Node):
         return self.core.time_ns
 
     def _event_stamp_ns(self, msg) -> int:
-        stamp_ns = stamp_to_ns(msg.header.stamp)
+        """An event's effect time on the plant's clock; InvalidMessage if the stamp is malformed."""
+        stamp_ns = received_stamp_ns(msg.header.stamp)
         if self.mode == 'realtime' and stamp_ns != 0:
             # Realtime stamps are ROS (wall) time; the plant counts from its start.
             stamp_ns = max(1, stamp_ns - (self.realtime_origin_ns or 0))
         return stamp_ns
 
-    def _schedule(self, topic: str, msg, event) -> None:
+    def _schedule(self, topic: str, msg, stamp_ns: int, event) -> None:
         try:
-            late = self.core.schedule_event(self._event_stamp_ns(msg), event)
+            late = self.core.schedule_event(stamp_ns, event)
         except OutOfOrderEvent as exc:
             self._reject(topic, str(exc))
             return
@@ -278,10 +279,9 @@ class QuadSimNode(Node):
             return
         now_ns = (self.core.time_ns if self.mode == 'lockstep'
                   else self.get_clock().now().nanoseconds)
-        if stamp_ns > now_ns + round(MAX_STREAM_LEAD_S * 1e9):
-            self._reject(topics.WRENCH_CMD, (
-                f'header.stamp is {stamp_ns * 1e-9:.6f} s: more than {MAX_STREAM_LEAD_S:g} s '
-                f'after the simulator\'s time, {now_ns * 1e-9:.6f} s'))
+        problem = lead_refusal(stamp_ns, now_ns, "the simulator's time")
+        if problem is not None:
+            self._reject(topics.WRENCH_CMD, problem)
             return
         if self.mode == 'lockstep':
             arrival = self.gate.offer('wrench', stamp_ns, command, time.monotonic())
@@ -316,34 +316,33 @@ class QuadSimNode(Node):
     def _on_drop(self, msg: InertiaStamped) -> None:
         self.events_received += 1
         try:
-            received_stamp_ns(msg.header.stamp)       # well-formed, or refused
+            stamp_ns = self._event_stamp_ns(msg)
             mass_kg = payload_drop_from_msg(msg, self.core.vehicle.max_payload_kg)
         except InvalidMessage as exc:
             self._reject(topics.PAYLOAD_DROP, str(exc))
             return
-        self._schedule(topics.PAYLOAD_DROP, msg, PayloadDrop(mass_kg))
+        self._schedule(topics.PAYLOAD_DROP, msg, stamp_ns, PayloadDrop(mass_kg))
 
     def _on_flow(self, msg: JointTrajectory) -> None:
         self.events_received += 1
         try:
-            received_stamp_ns(msg.header.stamp)       # well-formed, or refused
+            stamp_ns = self._event_stamp_ns(msg)
             profile = payload_flow_from_msg(msg, self.max_flow_kg_s)
         except InvalidMessage as exc:
             self._reject(topics.PAYLOAD_FLOW, str(exc))
             return
-        stamp_ns = self._event_stamp_ns(msg)
         start_ns = stamp_ns if stamp_ns else self._now_ns()
-        self._schedule(topics.PAYLOAD_FLOW, msg, PayloadFlow(start_ns, tuple(profile)))
+        self._schedule(topics.PAYLOAD_FLOW, msg, stamp_ns, PayloadFlow(start_ns, tuple(profile)))
 
     def _on_disturbance(self, msg: WrenchStamped) -> None:
         self.events_received += 1
         try:
-            received_stamp_ns(msg.header.stamp)       # well-formed, or refused
+            stamp_ns = self._event_stamp_ns(msg)
             force = force_from_msg(msg, self.max_disturbance_n)
         except InvalidMessage as exc:
             self._reject(topics.DISTURBANCE_FORCE, str(exc))
             return
-        self._schedule(topics.DISTURBANCE_FORCE, msg, DisturbanceForce(force))
+        self._schedule(topics.DISTURBANCE_FORCE, msg, stamp_ns, DisturbanceForce(force))
 
     # -- one tick --------------------------------------------------------
     def _publish_tick(self, stamp_ns: int) -> None:
