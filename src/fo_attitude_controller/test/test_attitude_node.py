@@ -29,6 +29,7 @@ class Harness(RosTestHarness):
 
     def __init__(self, domain_id):
         super().__init__(domain_id, 'attitude_harness', namespace=topics.NAMESPACE)
+        self.play_simulator_time_mode('lockstep')
         self.pub_odom = self.node.create_publisher(Odometry, topics.ODOM, STREAM_QOS)
         self.pub_att = self.node.create_publisher(QuaternionStamped, topics.ATTITUDE_SETPOINT,
                                                   STREAM_QOS)
@@ -103,6 +104,7 @@ def test_lockstep_one_command_per_tick_with_the_right_signs(lease, harness, tmp_
 
 def test_realtime_publishes_at_500_hz_and_fails_safe_without_setpoints(lease, harness,
                                                                        tmp_path):
+    harness.play_simulator_time_mode('realtime')
     node = start_node(lease, 'fo_attitude_controller', 'attitude_controller_node', tmp_path,
                       params={'mode': 'realtime', 'setpoint_timeout_s': 0.2})
     try:
@@ -241,6 +243,7 @@ def _thread_priorities_of_running_node(lease, harness, tmp_path, params):
 
 def test_realtime_priority_puts_every_thread_of_the_node_under_sched_fifo(lease, harness,
                                                                           tmp_path):
+    harness.play_simulator_time_mode('realtime')
     priorities, log = _thread_priorities_of_running_node(
         lease, harness, tmp_path, {'mode': 'realtime', 'realtime.priority': 9})
     # Every thread: the executor's and the middleware's (more than a handful).

@@ -59,7 +59,12 @@ is).
 
 The flight box (``flight_box.{min,max}_{x,y,z}_m``, m, ``world``; defaults
 x, y in [-50, 50], z in [0, 30]) bounds every setpoint; the defaults hold
-every scenario of ``config/scenarios/``.
+every scenario of ``config/scenarios/``. It bounds the measured state too
+(:mod:`~ib_position_controller.geofence`, ``geofence.enabled``): when the
+odometry leaves the box, the node discards the pending setpoints and holds
+``geofence.hold_inset_m`` inside the face the vehicle crossed, logs that
+once per excursion and counts ``geofence_breaches``; a setpoint received
+afterwards applies as usual.
 
 Parameters
     ``controller`` (``ib`` | ``pid``), ``ib.<key>`` (the
@@ -100,8 +105,10 @@ from ib_position_controller.conversions import (altitude_terms_msg, attitude_set
                                                 mass_estimate_from_msg,
                                                 pose_setpoint_from_msg, thrust_setpoint_msg,
                                                 tracking_errors_msg, trajectory_from_msg)
+from ib_position_controller.geofence import Geofence
 from ib_position_controller.stage import (NODE_NAME, PARAMETERS, POSE, TRAJECTORY,
-                                          InvalidSetpoint, build_position_stage)
+                                          InvalidSetpoint, build_position_stage,
+                                          controller_state)
 
 #: Setpoint kind of the stage -> the topic it came from.
 SETPOINT_TOPICS = {POSE: topics.SETPOINT_POSE, TRAJECTORY: topics.SETPOINT_TRAJECTORY}
@@ -119,7 +126,11 @@ class PositionControllerNode(TickedNode):
         self.stage = build_position_stage(values, self.vehicle, dt_s,
                                           source=f'node {self.get_name()}')
         self.uses_estimate = self.stage.uses_estimate
-        self.counters.update({'setpoints_applied': 0, 'late_setpoints': 0})
+        self.counters.update({'setpoints_applied': 0, 'late_setpoints': 0,
+                              'geofence_breaches': 0})
+        self.geofence = (Geofence(self.stage.reference.params.box,
+                                  values['geofence.hold_inset_m'])
+                         if values['geofence.enabled'] else None)
         self._last_good = None      # the newest PositionStep with finite outputs
 
         rules = [InputRule('odom')]
@@ -140,8 +151,10 @@ class PositionControllerNode(TickedNode):
         self.pub_errors = self.create_output(Vector3Stamped, topics.POSITION_CTRL_ERRORS)
         self.pub_terms = (self.create_output(Vector3Stamped, topics.POSITION_CTRL_ALTITUDE_TERMS)
                           if self.uses_estimate else None)
+        box = ' x '.join(f'[{low:g}, {high:g}]' for low, high in self.stage.reference.params.box)
         self.get_logger().info(f'{self.controller_kind} position control at '
-                               f'{1.0 / dt_s:g} Hz, {self.mode} mode')
+                               f'{1.0 / dt_s:g} Hz, {self.mode} mode; flight box {box} m, '
+                               f'geofence {"on" if self.geofence else "off"}')
 
     # -- setpoints -------------------------------------------------------
     def _processed_ns(self) -> int:
@@ -189,6 +202,8 @@ class PositionControllerNode(TickedNode):
         if odometry is None:
             return   # realtime, before the first odometry
         mass_kg = inputs[1] if self.uses_estimate else None
+        if self.geofence is not None:
+            self._check_geofence(stamp_ns, odometry)
         out = self.guarded_step(f'{self.controller_kind} position controller',
                                 lambda: self.stage.step(stamp_ns, odometry, mass_kg),
                                 _finite_command)
@@ -211,7 +226,37 @@ class PositionControllerNode(TickedNode):
             self.reject(SETPOINT_TOPICS[kind], reason)
         for text in out.warnings:
             self.get_logger().warning(text)
-        self.counters['setpoints_applied'] = self.stage.setpoints_applied
+        if self.stage.setpoints_applied != self.counters['setpoints_applied']:
+            self.counters['setpoints_applied'] = self.stage.setpoints_applied
+            self.get_logger().info(f'{self.at(stamp_ns)}setpoint applied, '
+                                   f'reference {_describe_reference(out.reference)}')
+
+    def _check_geofence(self, stamp_ns: int, odometry) -> None:
+        """Hold inside the box when the measured position has left it; say so once."""
+        was_outside = self.geofence.outside
+        breach = self.geofence.check(odometry[0])
+        if breach is None:
+            if was_outside and not self.geofence.outside:
+                self.get_logger().info(f'{self.at(stamp_ns)}geofence: back inside the '
+                                       'flight box')
+            return
+        yaw_rad = controller_state(odometry).attitude_rpy_rad[2]
+        discarded = self.stage.hold(breach.hold_m, yaw_rad)
+        self.counters['geofence_breaches'] = self.geofence.breaches
+        self.get_logger().warning(
+            f'{self.at(stamp_ns)}geofence: the vehicle is at '
+            f'{_describe_point(breach.position_m)} m, outside the flight box along '
+            f'{breach.axes}; holding at {_describe_point(breach.hold_m)} m, '
+            f'{discarded} pending setpoint{"s" * (discarded != 1)} discarded; '
+            'a new setpoint takes over')
+
+
+def _describe_point(point) -> str:
+    return '(' + ', '.join(f'{v:.2f}' for v in point) + ')'
+
+
+def _describe_reference(reference) -> str:
+    return f'{_describe_point(reference.position_m)} m, yaw {math.degrees(reference.yaw_rad):.1f} deg'
 
 
 def _finite_command(out) -> bool:

@@ -38,6 +38,7 @@ from quad_common.rotations import (NotUnitQuaternion, quaternion_to_euler,
 from ib_position_controller.backstepping import (BacksteppingGains, ConversionParams,
                                                  IntegralBacksteppingController,
                                                  ParameterError, PositionCommand)
+from ib_position_controller.geofence import DEFAULT_HOLD_INSET_M
 from ib_position_controller.pid_position import PidPositionController, PidPositionGains
 from ib_position_controller.reference import (FlightBoxError, InvalidReferenceError,
                                               PositionReference, ReferenceGenerator,
@@ -135,6 +136,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'mass); ib: m_hat until the first estimate arrives, kg; must lie within the '
               'vehicle\'s [airframe, maximum take-off] mass', 0.0, 1000.0),
     *(_box_spec(key, value) for key, value in ReferenceParams().as_mapping().items()),
+    ParamSpec('geofence.enabled', True,
+              'hold inside the flight box when the measured position leaves it '
+              '(ib_position_controller.geofence)'),
+    ParamSpec('geofence.hold_inset_m', DEFAULT_HOLD_INSET_M,
+              'the geofence holds this far inside the face the vehicle crossed, m',
+              0.0, 100.0),
 )
 
 
@@ -449,6 +456,18 @@ class PositionStage:
         """
         setpoint = decode_trajectory(stamp_ns, points, self.reference)
         return self._push(TRAJECTORY, setpoint, processed_ns)
+
+    def hold(self, position_m, yaw_rad: float) -> int:
+        """Abandon the mission and hold a pose (the geofence's action).
+
+        Discards the setpoints not yet applied and replaces the reference
+        (a trajectory included) by a hold at ``position_m`` (3,) m, ``world``,
+        and ``yaw_rad``; a setpoint queued afterwards applies as usual.
+        Returns the number of setpoints discarded.
+        """
+        discarded = self._setpoints.clear()
+        self.reference.set_pose(tuple(position_m), float(yaw_rad))
+        return discarded
 
     @property
     def pending_setpoints(self) -> int:

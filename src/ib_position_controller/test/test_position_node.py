@@ -57,6 +57,7 @@ class Harness(RosTestHarness):
 
     def __init__(self, domain_id):
         super().__init__(domain_id, 'position_harness', namespace=topics.NAMESPACE)
+        self.play_simulator_time_mode('lockstep')
         self.pub_odom = self.node.create_publisher(Odometry, topics.ODOM, STREAM_QOS)
         self.pub_mass = self.node.create_publisher(InertiaStamped, topics.MASS_ESTIMATE,
                                                    STREAM_QOS)
@@ -301,6 +302,7 @@ def test_pid_needs_no_mass_estimate(lease, harness, tmp_path):
 
 def test_realtime_publishes_at_100_hz_and_applies_a_zero_stamped_pose(lease, harness,
                                                                       tmp_path):
+    harness.play_simulator_time_mode('realtime')
     node = start_node(lease, PACKAGE, EXECUTABLE, tmp_path, params={'mode': 'realtime'})
     hover = (0.0, 0.0, 1.0)
     try:

@@ -57,7 +57,8 @@ def test_parameters_are_the_nodes_with_units_and_names():
     expected = (['controller'] + [f'ib.{k}' for k in BacksteppingGains().as_mapping()]
                 + [f'pid.{k}' for k in PidPositionGains().as_mapping()]
                 + ['tilt_max_rad', 'nominal_mass_kg']
-                + ['flight_box.' + k[4:] for k in ReferenceParams().as_mapping()])
+                + ['flight_box.' + k[4:] for k in ReferenceParams().as_mapping()]
+                + ['geofence.enabled', 'geofence.hold_inset_m'])
     assert NODE_NAME == 'position_controller'
     assert names == expected
     specs = {spec.name: spec for spec in PARAMETERS}
@@ -183,6 +184,25 @@ def test_a_pose_is_applied_at_the_first_due_tick_at_or_after_its_stamp():
     assert reference_of(steps[35]) == (0.0, 0.0, 2.0)
     assert stage.setpoints_applied == 2 and stage.late_setpoints == 0
     assert stage.processed_ns == t(40)
+
+
+def test_hold_abandons_the_pending_setpoints_and_a_later_one_applies():
+    """The geofence's action: a trajectory and queued poses give way to a hold."""
+    stage = make_stage()
+    stage.queue_trajectory(t(0), [(0.0, (0.0, 0.0, 1.0), LEVEL, (0.0,) * 3, (0.0,) * 3),
+                                  (5.0, (3.0, 0.0, 1.0), LEVEL, (0.0,) * 3, (0.0,) * 3)], -1)
+    stage.queue_pose(t(50), (1.0, 1.0, 1.0), LEVEL, -1)
+    stage.queue_pose(t(60), (2.0, 2.0, 2.0), LEVEL, -1)
+    run(stage, range(0, 11), odometry())
+    assert stage.pending_setpoints == 2
+    assert stage.hold((1.5, 0.0, 1.0), 0.25) == 2
+    assert stage.pending_setpoints == 0
+    steps = run(stage, range(15, 71), odometry())
+    for k in (15, 50, 70):                    # neither the trajectory nor the poses
+        assert reference_of(steps[k]) == (1.5, 0.0, 1.0)
+        assert steps[k].reference.yaw_rad == 0.25
+    stage.queue_pose(0, (0.5, 0.5, 1.0), LEVEL, stage.processed_ns)
+    assert reference_of(stage.step(t(75), odometry(), 20.0)) == (0.5, 0.5, 1.0)
 
 
 def test_a_zero_stamped_pose_before_the_first_tick_is_applied_at_tick_0():

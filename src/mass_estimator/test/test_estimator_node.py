@@ -70,6 +70,7 @@ class Harness(RosTestHarness):
 
     def __init__(self, domain_id):
         super().__init__(domain_id, 'estimator_harness', namespace=topics.NAMESPACE)
+        self.play_simulator_time_mode('lockstep')
         self.pub_odom = self.node.create_publisher(Odometry, topics.ODOM, STREAM_QOS)
         self.pub_wrench = self.node.create_publisher(WrenchStamped, topics.WRENCH_CMD,
                                                      STREAM_QOS)
@@ -245,6 +246,7 @@ def test_kalman_chain_moves_toward_the_mass_implied_by_thrust_and_acceleration(
 
 
 def test_realtime_estimator_publishes_at_100_hz(lease, harness, tmp_path):
+    harness.play_simulator_time_mode('realtime')
     estimator = start_node(lease, 'mass_estimator', 'mass_estimator_node', tmp_path,
                            params={'method': 'kalman', 'mode': 'realtime'})
     try:

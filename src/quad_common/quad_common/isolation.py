@@ -12,6 +12,7 @@ import fcntl
 import os
 import random
 import signal
+import sys
 import subprocess
 import time
 from dataclasses import dataclass, field
@@ -89,6 +90,21 @@ class RosTestHarness:
     def spin_for(self, seconds: float) -> None:
         """Process callbacks for ``seconds``."""
         self.spin_until(lambda: False, seconds)
+
+    def play_simulator_time_mode(self, mode: str) -> None:
+        """Announce ``mode`` on the latched ``/quad/time_mode``, as the simulator does.
+
+        A controller commands only in the simulator's mode
+        (:mod:`quad_common.time_mode`), so a harness that plays the
+        simulator announces it; announce before the node starts, so that the
+        latched sample it gets is this one.
+        """
+        from std_msgs.msg import String
+        from quad_common.qos import LATCHED_QOS
+        if getattr(self, '_time_mode_publisher', None) is None:
+            self._time_mode_publisher = self.node.create_publisher(
+                String, '/quad/time_mode', LATCHED_QOS)
+        self._time_mode_publisher.publish(String(data=mode))
 
     def watch_ready(self, node_name: str) -> list:
         """Subscribe node ``node_name``'s latched readiness flag; a list of the flags seen."""
@@ -172,8 +188,32 @@ def start_node(lease: DomainLease, package: str, executable: str, log_dir: Path,
     log_path = Path(log_dir) / f'{name}.log'
     log_file = open(log_path, 'w')
     process = subprocess.Popen(command, env=lease.env(), stdout=log_file,
-                               stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+                               stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                               preexec_fn=_stop_with_parent)
     return NodeProcess(name, process, log_path, log_file)
+
+
+def _stop_with_parent() -> None:
+    """In the child, before exec: SIGTERM it when the process that started it dies.
+
+    A run killed with SIGKILL cannot stop its nodes; without this a realtime
+    node would fly on, orphaned, and load the machine for the next run.
+    Linux only (prctl PR_SET_PDEATHSIG). The function was looked up in the
+    parent: a child forked from a threaded process must not import or load.
+    """
+    if _PRCTL is not None:
+        _PRCTL(1, signal.SIGTERM)              # PR_SET_PDEATHSIG = 1
+
+
+def _find_prctl():
+    import ctypes
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _find_prctl() if sys.platform.startswith('linux') else None
 
 
 def _param_text(value) -> str:

@@ -45,6 +45,13 @@ MAX_ACCELERATION_M_S2 = 100.0
 #: magnitude below it (|z7| <= 2 MAX_ABS_POSITION_M; B_z is a gain-weighted
 #: sum of errors of that size).
 MAX_ABS_ALTITUDE_TERM = 1e6
+
+#: Defaults of the simulator's ``limits.max_disturbance_force_n`` (N) and
+#: ``limits.max_flow_rate_kg_s`` (kg/s): a force of 500 N pushes the 25 kg
+#: vehicle at 20 m/s^2, twice g; 5 kg/s empties its 16 kg payload in 3.2 s.
+DEFAULT_MAX_DISTURBANCE_FORCE_N = 500.0
+DEFAULT_MAX_FLOW_RATE_KG_S = 5.0
+
 #: How far ahead of its receiver's clock a stream message (odometry,
 #: setpoints, estimates, commands) may be stamped, s. A producer stamps the
 #: tick it computed, which a receiver's clock trails by at most a tick or two

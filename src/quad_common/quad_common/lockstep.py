@@ -453,6 +453,12 @@ class EventQueue(Generic[T]):
     def __len__(self) -> int:
         return len(self._events)
 
+    def clear(self) -> int:
+        """Discard every event not yet handed out; return how many there were."""
+        discarded = len(self._events)
+        self._events = []
+        return discarded
+
     def pending(self) -> Iterable[tuple[int, T]]:
         """(due time ns, item) of the events not yet handed out."""
         return [(event.due_ns, event.item) for event in self._events]

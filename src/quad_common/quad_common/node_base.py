@@ -40,6 +40,7 @@ after tick 0 it is out of order.
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import sys
@@ -54,7 +55,8 @@ from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from std_msgs.msg import Bool
+from diagnostic_msgs.msg import DiagnosticArray
+from std_msgs.msg import Bool, String
 
 from quad_common.config import ConfigError, load_schedule, load_vehicle
 from quad_common import scheduling, topics
@@ -66,12 +68,16 @@ from quad_common.lockstep import (MAX_STREAM_LEAD_NS, Arrival, InputRule, TickGa
 from quad_common.params import declare
 from quad_common.qos import LATCHED_QOS, STREAM_QOS
 from quad_common.readiness import READY_TOPIC, LinkCheck, parse_subscriber_counts
+from quad_common.time_mode import MODES, ModeState, TimeModeCheck, refusal_line
+from quad_common import diagnostics
+from quad_common.diagnostics import DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_TOPIC, diagnostics_msg
 from quad_common.topics import NAMESPACE
 
-MODES = ('lockstep', 'realtime')
 SUMMARY_MARKER = 'QUAD_SUMMARY'
 #: Wall-clock (steady) time for deadlines and realtime timers, never sim time.
 STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
+#: Inputs for this long without a time mode announcement are worth a warning, s.
+WAITING_FOR_MODE_S = 1.0
 
 
 class ThrottledLog:
@@ -174,6 +180,15 @@ class TickedNode(Node):
         self._outputs: dict[str, Any] = {}
         self._ready_timer = None
         self.publisher_watch = PublisherWatch(self, self.throttled)
+        # Command only in the simulator's time mode (quad_common.time_mode).
+        self.time_mode = TimeModeCheck(node_name, self.mode)
+        self._first_input_s: Optional[float] = None   # monotonic, while no mode is known
+        self._told_waiting = False
+        self.create_subscription(String, topics.TIME_MODE, self._on_time_mode, LATCHED_QOS)
+        self._pub_diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=STEADY_CLOCK)
+        self.get_logger().info(f'{self.mode} mode; waiting for the simulator to announce its '
+                               f'time mode on {self.resolve_topic_name(topics.TIME_MODE)}')
 
     # -- set-up ----------------------------------------------------------
     @property
@@ -261,6 +276,45 @@ class TickedNode(Node):
             Odometry, topics.ODOM, callback, STREAM_QOS, raw=True))
         self.publisher_watch.add(topics.ODOM, self._input_subscriptions[name][1])
 
+    def at(self, stamp_ns: int) -> str:
+        """``'t = 12.340 s: '`` for a log line in lockstep; '' in realtime (the stamp is
+        wall-clock time there, which the log line's own time already says)."""
+        return f't = {stamp_ns * 1e-9:.3f} s: ' if self.lockstep else ''
+
+    # -- time mode -------------------------------------------------------
+    def _on_time_mode(self, msg) -> None:
+        try:
+            level, line = self.time_mode.announce(msg.data)
+        except ValueError as exc:
+            self.reject(topics.TIME_MODE, str(exc))
+            return
+        if level:
+            getattr(self.get_logger(), level)(line)
+
+    def _publish_diagnostics(self) -> None:
+        if self.time_mode.commanding:
+            level, message = diagnostics.OK, 'commanding'
+        elif self.time_mode.state is ModeState.MISMATCHED:
+            level, message = diagnostics.ERROR, refusal_line(
+                self.get_name(), self.mode, self.time_mode.simulator_mode)
+        else:
+            level, message = diagnostics.WARN, 'waiting for the simulator\'s time mode'
+        self._pub_diagnostics.publish(diagnostics_msg(
+            self.get_clock().now().to_msg(), self.get_fully_qualified_name(), level, message,
+            self.summary()))
+
+    def _not_commanding(self) -> bool:
+        """True while this node must not command; says once why, if inputs come without a mode."""
+        if self.time_mode.commanding:
+            return False
+        if (self.time_mode.state is ModeState.UNKNOWN and not self._told_waiting
+                and self._first_input_s is not None
+                and time.monotonic() - self._first_input_s > WAITING_FOR_MODE_S):
+            self._told_waiting = True
+            self.get_logger().warning(self.time_mode.waiting_line(
+                self.resolve_topic_name(topics.ODOM)))
+        return True
+
     # -- input path ------------------------------------------------------
     def reject(self, topic: str, reason: str) -> None:
         """Count and log (rate-limited) a refused message."""
@@ -301,6 +355,8 @@ class TickedNode(Node):
         topic = self._input_subscriptions[name][0]
         if self._too_far_ahead(topic, stamp_ns):
             return
+        if self._first_input_s is None:
+            self._first_input_s = time.monotonic()
         if self.lockstep:
             arrival = self._gate.offer(name, stamp_ns, value, time.monotonic())
             if arrival is Arrival.OUT_OF_ORDER:
@@ -338,6 +394,14 @@ class TickedNode(Node):
         self.reject(topic, out_of_order(stamp_ns, what))
 
     def _drain(self) -> None:
+        if self._not_commanding():
+            if self.time_mode.state is ModeState.UNKNOWN:
+                # Hold the inputs: the announcement and tick 0's inputs race
+                # when a node joins, and tick 0 must not be lost.
+                return
+            for _ in self._gate.poll(time.monotonic()):
+                pass                    # another mode's ticks: consumed, never computed
+            return
         for release in self._gate.poll(time.monotonic()):
             if release.missed_deadline:
                 self.counters['missed_deadlines'] += 1
@@ -380,12 +444,14 @@ class TickedNode(Node):
             self.get_logger().error(f'never ready: {exc}')
             self._ready_timer.cancel()
             return
-        if missing is None:
+        if missing is None and self.time_mode.commanding:
             self._ready_timer.cancel()
             self.get_logger().info('links matched: ready')
             self._pub_ready.publish(Bool(data=True))
 
     def _realtime_tick(self) -> None:
+        if self._not_commanding():
+            return
         now_ns = self.get_clock().now().nanoseconds
         self.counters['ticks'] += 1
         self.on_tick(None, now_ns, tuple(self._last_valid))
@@ -427,7 +493,8 @@ class TickedNode(Node):
         """Counters reported at shutdown (the orchestrator parses them)."""
         gate = self._gate
         extra = {'late_inputs': gate.late_inputs} if gate is not None else {}
-        return {'node': self.get_name(), 'mode': self.mode, **self.counters, **extra}
+        return {'node': self.get_name(), 'mode': self.mode, **self.counters,
+                'time_mode_refusals': self.time_mode.refusals, **extra}
 
 
 class StopRequest:
@@ -544,7 +611,18 @@ def run_node(factory: Callable[[], Node], args: Optional[list[str]] = None,
     A configuration error at construction (bad parameter file, invalid
     value) ends the process with exit code 2 and a one-line message naming
     what was wrong, before the node joins the graph.
+
+    ``-h``/``--help`` among the non-ROS arguments prints :func:`node_help`
+    and returns 0 (1 if the node cannot be built with its defaults) without
+    joining a ROS graph. At exit the node's summary is
+    printed as a human line (:func:`summary_line`) and, when stdout is not a
+    terminal (a log file the orchestrator parses), as ``QUAD_SUMMARY {json}``.
     """
+    argv = list(sys.argv if args is None else args)
+    if wants_help(argv):
+        text, code = node_help(factory, os.path.basename(argv[0]) if argv else 'node')
+        print(text, flush=True)
+        return code
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
     try:
@@ -575,7 +653,252 @@ def run_node(factory: Callable[[], Node], args: Optional[list[str]] = None,
                                           f'{unacknowledged} after {ACK_TIMEOUT_S:g} s')
         summary = getattr(node, 'summary', None)
         if summary is not None:
-            print(f'{SUMMARY_MARKER} {json.dumps(summary())}', flush=True)
+            print_summary(node, summary())
         node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+# -- exit summary ----------------------------------------------------------
+#: Unit suffixes of summary keys, as written in the human line.
+_SUMMARY_UNITS = (('_ms', 'ms'), ('_kg', 'kg'), ('_s', 's'))
+
+
+def _summary_number(value: float) -> str:
+    return f'{value:.3f}'.rstrip('0').rstrip('.')
+
+
+def human_summary(summary: dict[str, Any]) -> str:
+    """A node summary as one line: ``attitude_controller: 5000 ticks, 0 missed deadlines, ...``.
+
+    Counts read "N name", measurements "name X unit" (the unit from the key's
+    suffix: ``_s``, ``_ms``, ``_kg``), flags "name" or "not name", a mapping
+    the number of its entries; the time mode closes the line in brackets.
+    """
+    parts = []
+    for key, value in summary.items():
+        if key in ('node', 'mode') or value is None:
+            continue
+        words = key.replace('_', ' ')
+        if isinstance(value, bool):
+            parts.append(words if value else f'not {words}')
+        elif isinstance(value, int):
+            parts.append(f'{value} {words}')
+        elif isinstance(value, float):
+            name, unit = key, ''
+            for suffix, symbol in _SUMMARY_UNITS:
+                if key.endswith(suffix):
+                    name, unit = key[:-len(suffix)], f' {symbol}'
+                    break
+            parts.append(f'{name.replace("_", " ")} {_summary_number(value)}{unit}')
+        elif isinstance(value, dict):
+            parts.append(f'{len(value)} {words}')
+        else:
+            parts.append(f'{words} {value}')
+    mode = f' ({summary["mode"]})' if summary.get('mode') else ''
+    return f'{summary.get("node", "node")}: {", ".join(parts) or "no counters"}{mode}'
+
+
+def print_summary(node: Node, summary: dict[str, Any]) -> None:
+    """Print a node's exit summary: a human line, then the JSON marker unless on a terminal.
+
+    The human line is the node's own ``summary_line()`` if it has one, else
+    :func:`human_summary`. The ``QUAD_SUMMARY {json}`` line is what the
+    orchestrator and the tests parse from a node's log (stdout a file or a
+    pipe); on a terminal it would only be noise.
+    """
+    own = getattr(node, 'summary_line', None)
+    print(own() if callable(own) else human_summary(summary), flush=True)
+    if not sys.stdout.isatty():
+        print(f'{SUMMARY_MARKER} {json.dumps(summary)}', flush=True)
+
+
+# -- --help ----------------------------------------------------------------
+HELP_FLAGS = ('-h', '--help')
+#: Environment of the --help node: discovery off (a leased ROS_DOMAIN_ID on top).
+_HELP_ENV = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF', 'ROS_STATIC_PEERS': None,
+             'ROS_LOCALHOST_ONLY': None}
+
+
+def wants_help(argv: Sequence[str]) -> bool:
+    """True if ``-h`` or ``--help`` is among the non-ROS arguments after the program name."""
+    from rclpy.utilities import remove_ros_args
+    return any(arg in HELP_FLAGS for arg in remove_ros_args(list(argv))[1:])
+
+
+def first_paragraph(doc: Optional[str]) -> str:
+    """The first paragraph of a docstring as plain text (reST roles and literals unwrapped)."""
+    import re
+    text = (doc or '').strip().split('\n\n', 1)[0]
+    # :class:`~a.b.C` reads C, :mod:`a.b` reads a.b, as Sphinx renders them.
+    text = re.sub(r':\w+:`(~?)([^`]+)`',
+                  lambda m: m.group(2).rsplit('.', 1)[-1] if m.group(1) else m.group(2), text)
+    return ' '.join(text.replace('``', '').split())
+
+
+class DeclaredParameter:
+    """One parameter as a node declared it: name, ROS type, default, description, range.
+
+    ``constraint`` is the range (``[lo, hi]``, ``>= lo``) or the allowed
+    values, '' if there are none.
+    """
+
+    def __init__(self, name: str, type_name: str, default: Any, description: str,
+                 constraint: str):
+        self.name, self.type_name, self.default = name, type_name, default
+        self.description, self.constraint = description, constraint
+
+
+def _limit(value: float) -> str:
+    return f'{value:g}'
+
+
+def _constraint(descriptor) -> str:
+    """The range and allowed values a descriptor states (quad_common.params.descriptor)."""
+    low = high = None
+    if descriptor.floating_point_range:
+        low, high = (descriptor.floating_point_range[0].from_value,
+                     descriptor.floating_point_range[0].to_value)
+        low = None if low == -math.inf else low
+        high = None if high == math.inf else high
+    elif descriptor.integer_range:
+        low, high = descriptor.integer_range[0].from_value, descriptor.integer_range[0].to_value
+        low = None if low == -2 ** 63 else low
+        high = None if high == 2 ** 63 - 1 else high
+    parts = []
+    if low is not None and high is not None:
+        parts.append(f'range [{_limit(low)}, {_limit(high)}]')
+    elif low is not None:
+        parts.append(f'range >= {_limit(low)}')
+    elif high is not None:
+        parts.append(f'range <= {_limit(high)}')
+    if descriptor.additional_constraints:
+        parts.append(descriptor.additional_constraints)
+    return ', '.join(parts)
+
+
+def _node_being_built(exc: BaseException) -> Optional[Node]:
+    """The node whose constructor raised ``exc``, from the traceback; None if there is none."""
+    tb = exc.__traceback__
+    while tb is not None:
+        candidate = tb.tb_frame.f_locals.get('self')
+        if isinstance(candidate, Node) and hasattr(candidate, '_parameters'):
+            return candidate
+        tb = tb.tb_next
+    return None
+
+
+def declared_parameters(factory: Callable[[], Node], prog: str = 'node'
+                        ) -> tuple[str, list[DeclaredParameter], Optional[str]]:
+    """Build the node with its defaults in isolation; its name, parameters and refusal.
+
+    Isolation: a leased private ``ROS_DOMAIN_ID`` (:class:`~quad_common.isolation.DomainLease`)
+    and ``ROS_AUTOMATIC_DISCOVERY_RANGE=OFF``, set before rclpy is initialised, so
+    that the node joins no graph; no parameter overrides; nothing is spun, so
+    no callback runs; the node is destroyed and rclpy shut down before
+    returning. Parameters that rclpy declares on every node (``use_sim_time``,
+    ...) are left out. A node that refuses its defaults (a required parameter
+    without a default: ``scenario_player``'s ``scenario``) is listed as far as
+    its constructor got, and the refusal is returned (else None). Ranges come
+    from the descriptors (:func:`quad_common.params.descriptor`).
+
+    Raises
+    ------
+    ValueError
+        If the node cannot be built with its defaults and did not get as far
+        as rclpy's own ``Node.__init__``.
+    """
+    from quad_common.isolation import DomainLease
+
+    lease = DomainLease()
+    saved = {key: os.environ.get(key) for key in (*_HELP_ENV, 'ROS_DOMAIN_ID')}
+    probe = node = refusal = None
+    try:
+        for key, value in {**_HELP_ENV, 'ROS_DOMAIN_ID': str(lease.domain_id)}.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        # The node's start-up log lines are not part of the help.
+        rclpy.init(args=[prog, '--ros-args', '--log-level', 'fatal', '--disable-rosout-logs'],
+                   domain_id=lease.domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        probe = Node('quad_help_probe')          # what rclpy itself declares
+        builtin = set(probe.list_parameters([], 0).names)
+        try:
+            node = factory()
+        except ValueError as exc:
+            node = _node_being_built(exc)
+            if node is None:
+                raise
+            refusal = str(exc)
+        declared = []
+        for name in node.list_parameters([], 0).names:
+            if name in builtin:
+                continue
+            parameter = node.get_parameter(name)
+            descriptor = node.describe_parameter(name)
+            declared.append(DeclaredParameter(
+                name, parameter.type_.name.lower().replace('_', ' '), parameter.value,
+                descriptor.description, _constraint(descriptor)))
+        return node.get_fully_qualified_name(), declared, refusal
+    finally:
+        for created in (node, probe):
+            if created is not None:
+                created.destroy_node()
+        rclpy.try_shutdown()
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        lease.release()
+
+
+def _parameter_text(value: Any) -> str:
+    """A value as it is written after ``-p NAME:=``."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (str, list)):
+        return json.dumps(value)
+    if value is None:
+        return 'not set'
+    return repr(value)
+
+
+def node_help(factory: Callable[[], Node], prog: str) -> tuple[str, int]:
+    """``--help`` text of a node executable and the exit code (1 if the node cannot be built).
+
+    Usage, what the node does (its module docstring's first paragraph), how
+    to pass parameters, and every parameter the node declares
+    (:func:`declared_parameters`) with type, default, range and description.
+    """
+    import textwrap
+    module_name = getattr(factory, '__module__', '') or ''
+    about = first_paragraph(getattr(sys.modules.get(module_name), '__doc__', None))
+    out = [f'usage: {prog} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE]]', '']
+    if about:
+        out += [textwrap.fill(about, 79), f'(all of it: python -m pydoc {module_name})', '']
+    try:
+        fqn, parameters, refusal = declared_parameters(factory, prog)
+    except ValueError as exc:
+        out.append(f'{prog}: cannot list the parameters: building the node with its '
+                   f'defaults failed: {exc}')
+        return '\n'.join(out), 1
+    out += [f'Parameters of node {fqn} are set on the command line,',
+            f'  {prog} --ros-args -p NAME:=VALUE [-p NAME:=VALUE ...]',
+            'or from a ROS 2 parameter file,',
+            f'  {prog} --ros-args --params-file FILE',
+            'that holds', f'  {fqn}:', '    ros__parameters:', '      NAME: VALUE',
+            'An unknown name, a wrong type or a value out of range stops the node at '
+            'start-up', 'with exit code 2, naming the parameter.', '',
+            'parameters (type, default, range; description with unit):']
+    if refusal:
+        out[-1:-1] = textwrap.wrap(f'With its defaults alone the node does not start: {refusal}',
+                                   79) + ['']
+    for p in parameters:
+        head = f'  {p.name}  {p.type_name}, default {_parameter_text(p.default)}'
+        out.append(head + (f', {p.constraint}' if p.constraint else ''))
+        if p.description:
+            out += textwrap.wrap(p.description, 79, initial_indent=' ' * 6,
+                                 subsequent_indent=' ' * 6)
+    return '\n'.join(out), 0

@@ -10,7 +10,8 @@ key in a parameter file fails at start-up instead of being silently ignored.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+import math
+from typing import Any, Callable, Mapping
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -25,50 +26,75 @@ def _ros_value(value: Any) -> Any:
     return value
 
 
+def descriptor(default: Any, description: str, min_value: float | int | None = None,
+               max_value: float | int | None = None,
+               choices: tuple[str, ...] | None = None) -> ParameterDescriptor:
+    """The ROS descriptor of a parameter: description, range, allowed values.
+
+    A one-sided bound gets an infinite (float) or int64 (integer) other end,
+    so that ``ros2 param describe`` and ``--help`` show every range and
+    ``ros2 param set`` refuses what the node would. Float parameters are
+    dynamically typed: a file that writes ``kp: 14`` for a float gain is
+    accepted and converted by the caller instead of crashing the node.
+    """
+    result = ParameterDescriptor(description=description,
+                                 dynamic_typing=isinstance(default, float))
+    if choices:
+        result.additional_constraints = f'one of: {", ".join(choices)}'
+    if min_value is None and max_value is None:
+        return result
+    if isinstance(default, float):
+        result.floating_point_range = [FloatingPointRange(
+            from_value=-math.inf if min_value is None else float(min_value),
+            to_value=math.inf if max_value is None else float(max_value), step=0.0)]
+    elif isinstance(default, int) and not isinstance(default, bool):
+        result.integer_range = [IntegerRange(
+            from_value=_INT64_MIN if min_value is None else int(min_value),
+            to_value=_INT64_MAX if max_value is None else int(max_value), step=0)]
+    return result
+
+
+_INT64_MIN, _INT64_MAX = -2 ** 63, 2 ** 63 - 1
+
+
+def _declare(node: Node, name: str, default: Any, ros_descriptor: ParameterDescriptor,
+             explain: Callable[[Any], None]) -> Any:
+    """Declare; a value rclpy refuses is explained by ``explain(value)`` (which raises)."""
+    try:
+        return node.declare_parameter(name, _ros_value(default), ros_descriptor).value
+    except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+        # rclpy's range message is terse: say it the way the rest of the checks do.
+        override = getattr(node, '_parameter_overrides', {}).get(name)
+        if override is not None:
+            explain(override.value)
+        raise ConfigError(f'node {node.get_name()}', name, str(exc)) from exc
+
+
 def declare(node: Node, name: str, default: Any, description: str,
             min_value: float | int | None = None, max_value: float | int | None = None,
             choices: tuple[str, ...] | None = None) -> Any:
-    """Declare one parameter with a descriptor; return its (overridden) value.
-
-    ``min_value``/``max_value`` become a ROS range (so ``ros2 param set``
-    refuses values outside it); ``choices`` are listed in the description and
-    checked here.
-    """
-    descriptor = ParameterDescriptor(description=description)
+    """Declare one parameter with a descriptor (:func:`descriptor`); return its checked value."""
+    source = f'node {node.get_name()}'
     is_float = isinstance(default, float)
-    # A parameter file that writes `kp: 14` for a float gain must not crash
-    # the node with a type error: accept any type here, check it below.
-    descriptor.dynamic_typing = is_float
-    if choices:
-        descriptor.additional_constraints = f'one of: {", ".join(choices)}'
-    if min_value is not None and max_value is not None:
-        if isinstance(default, float):
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(min_value), to_value=float(max_value), step=0.0)]
-        elif isinstance(default, int) and not isinstance(default, bool):
-            descriptor.integer_range = [IntegerRange(
-                from_value=int(min_value), to_value=int(max_value), step=0)]
-    try:
-        value = node.declare_parameter(name, _ros_value(default), descriptor).value
-    except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-        raise ConfigError(f'node {node.get_name()}', name, str(exc)) from exc
-    if is_float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f'node {node.get_name()}', name,
-                              f'is {value!r}; must be a number')
-        value = float(value)
-        if (min_value is not None and value < min_value) or \
-                (max_value is not None and value > max_value):
-            raise ConfigError(f'node {node.get_name()}', name,
-                              f'is {value!r}; must be in [{min_value}, {max_value}]')
-    elif default is not None and not isinstance(value, type(_ros_value(default))):
-        raise ConfigError(f'node {node.get_name()}', name,
-                          f'is {value!r} ({type(value).__name__}); must be '
-                          f'{type(_ros_value(default)).__name__}')
-    if choices and value not in choices:
-        raise ConfigError(f'node {node.get_name()}', name,
-                          f'is {value!r}; must be one of {", ".join(choices)}')
-    return value
+
+    def check(value: Any) -> Any:
+        if is_float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(source, name, f'is {value!r}; must be a number')
+            value = float(value)
+            if (min_value is not None and value < min_value) or \
+                    (max_value is not None and value > max_value):
+                raise ConfigError(source, name,
+                                  f'is {value!r}; must be in [{min_value}, {max_value}]')
+        elif default is not None and not isinstance(value, type(_ros_value(default))):
+            raise ConfigError(source, name, f'is {value!r} ({type(value).__name__}); must be '
+                              f'{type(_ros_value(default)).__name__}')
+        if choices and value not in choices:
+            raise ConfigError(source, name, f'is {value!r}; must be one of {", ".join(choices)}')
+        return value
+
+    return check(_declare(node, name, default,
+                          descriptor(default, description, min_value, max_value, choices), check))
 
 
 def reject_unknown_overrides(node: Node) -> None:
@@ -90,18 +116,17 @@ def declare_specs(node: Node, specs) -> dict[str, Any]:
     """Declare every :class:`~quad_common.param_spec.ParamSpec`; return checked values.
 
     Values go through the same :func:`~quad_common.param_spec.check_value` as
-    the offline engine's, so both accept and refuse the same files.
+    the offline engine's, so both accept and refuse the same files; the
+    descriptors carry the specs' ranges (:func:`descriptor`).
     """
     from quad_common.param_spec import check_value
+    source = f'parameters of node {node.get_name()}'
     values = {}
     for spec in specs:
-        descriptor = ParameterDescriptor(description=spec.description,
-                                         dynamic_typing=isinstance(spec.default, float))
-        if spec.choices:
-            descriptor.additional_constraints = f'one of: {", ".join(spec.choices)}'
-        try:
-            value = node.declare_parameter(spec.name, _ros_value(spec.default), descriptor).value
-        except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-            raise ConfigError(f'node {node.get_name()}', spec.name, str(exc)) from exc
-        values[spec.name] = check_value(spec, value, f'parameters of node {node.get_name()}')
+        def check(value, spec=spec):
+            return check_value(spec, value, source)
+        value = _declare(node, spec.name, spec.default,
+                         descriptor(spec.default, spec.description, spec.min_value,
+                                    spec.max_value, spec.choices), check)
+        values[spec.name] = check(value)
     return values

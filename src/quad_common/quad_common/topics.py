@@ -42,6 +42,10 @@ POSITION_CTRL_ERRORS = 'position_controller/tracking_errors'
 # latched); the simulator's start barrier waits until it has received them all.
 PLAYER_PUBLISHED_EVENTS = 'scenario_player/published_events'
 
+# The simulator's time mode ('lockstep' or 'realtime', std_msgs/String,
+# latched): a controller commands only in the same mode (quad_common.time_mode).
+TIME_MODE = 'time_mode'
+
 WORLD_FRAME = 'world'
 BODY_FRAME = 'base_link'
 

@@ -98,6 +98,18 @@ class SaturationReport:
         """1-based numbers of the clipped rotors, e.g. ``(2, 4)``."""
         return tuple(int(i) + 1 for i in np.flatnonzero(self.saturated_low | self.saturated_high))
 
+    def describe(self) -> str:
+        """One log line: which rotors hit which limit, and the wrench asked and got."""
+        low = [i + 1 for i in np.flatnonzero(self.saturated_low)]
+        high = [i + 1 for i in np.flatnonzero(self.saturated_high)]
+        limits = '; '.join(part for part in (
+            f'rotor {", ".join(map(str, low))} at the minimum speed' if low else '',
+            f'rotor {", ".join(map(str, high))} at the maximum speed' if high else '') if part)
+        asked, got = self.requested_wrench, self.achieved_wrench
+        return (f'rotor saturation: {limits}; asked U1 {asked[0]:.1f} N, U2 {asked[1]:.2f}, '
+                f'U3 {asked[2]:.2f}, U4 {asked[3]:.2f} N m; got U1 {got[0]:.1f} N, '
+                f'U2 {got[1]:.2f}, U3 {got[2]:.2f}, U4 {got[3]:.2f} N m')
+
     @property
     def wrench_error(self) -> np.ndarray:
         """achieved - requested, (4,) [N, N m, N m, N m]."""

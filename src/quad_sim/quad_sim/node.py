@@ -71,21 +71,25 @@ import time
 from typing import Optional
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import InertiaStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool, UInt32
+from std_msgs.msg import Bool, String, UInt32
 from trajectory_msgs.msg import JointTrajectory
 
 from quad_common import topics
+from quad_common import diagnostics
 from quad_common.config import ConfigError, load_schedule, load_vehicle
+from quad_common.diagnostics import DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_TOPIC, diagnostics_msg
 from quad_common.conversions import (InvalidMessage, clock_msg, force_from_msg,
                                      inertia_msg, odometry_bytes, payload_drop_from_msg,
                                      payload_flow_from_msg, received_stamp_ns, rotor_speeds_msg,
                                      stamp_to_ns, wrench_command_from_msg, wrench_msg)
-from quad_common.limits import InputLimits
+from quad_common.limits import (DEFAULT_MAX_DISTURBANCE_FORCE_N, DEFAULT_MAX_FLOW_RATE_KG_S,
+                                InputLimits)
 from quad_common.lockstep import (Arrival, InputRule, OutOfOrderEvent, TickGate, duplicate_stamp,
                                   lead_refusal, out_of_order)
 from quad_common.node_base import (MODES, STEADY_CLOCK, PublisherWatch, ThrottledLog,
@@ -152,10 +156,10 @@ class QuadSimNode(Node):
             'lockstep: give up (exit 1) if the barrier is not met in this wall time, s',
             0.1, 3600.0)
         self.max_disturbance_n = declare(
-            self, 'limits.max_disturbance_force_n', 500.0,
+            self, 'limits.max_disturbance_force_n', DEFAULT_MAX_DISTURBANCE_FORCE_N,
             'largest accepted disturbance force magnitude, N', 0.0, 1e5)
         self.max_flow_kg_s = declare(
-            self, 'limits.max_flow_rate_kg_s', 5.0,
+            self, 'limits.max_flow_rate_kg_s', DEFAULT_MAX_FLOW_RATE_KG_S,
             'largest accepted payload release rate, kg/s', 0.0, 1e3)
         deadline_timeout_s = declare(
             self, 'deadline_timeout_s', 0.0,
@@ -200,7 +204,12 @@ class QuadSimNode(Node):
         self.ticking_since: Optional[float] = None   # wall time of tick 0 (monotonic)
         self.ticking_until: Optional[float] = None   # wall time of the last tick
 
+        # Controllers command only in this mode (quad_common.time_mode).
+        self.pub_time_mode = self.create_publisher(String, topics.TIME_MODE, LATCHED_QOS)
+        self.pub_time_mode.publish(String(data=self.mode))
         self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, CLOCK_QOS)
+        self.pub_diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=STEADY_CLOCK)
         self.pub_odom = self.create_publisher(Odometry, topics.ODOM, STREAM_QOS)
         self.pub_rotors = self.create_publisher(JointState, topics.ROTOR_SPEEDS, STREAM_QOS)
         self.pub_mass = self.create_publisher(InertiaStamped, topics.TRUE_MASS, STREAM_QOS)
@@ -236,6 +245,10 @@ class QuadSimNode(Node):
         if self.mode == 'realtime':
             self.create_timer(self.schedule.tick_period_s, self._realtime_tick,
                               clock=STEADY_CLOCK)
+        self.get_logger().info(
+            f'{self.mode} mode, {1.0 / self.schedule.tick_period_s:g} Hz, '
+            f'{self.core.plant.mass_kg:g} kg on the ground ({payload_kg:g} kg payload)'
+            + ('; ticking' if self.mode == 'realtime' else '; waiting for the start barrier'))
 
     # -- inputs ----------------------------------------------------------
     def _reject(self, topic: str, reason: str) -> None:
@@ -350,6 +363,10 @@ class QuadSimNode(Node):
         out = self.core.begin_tick()
         for event, reason in out.rejected:
             self._reject(_event_topic(event), f'{event}: {reason}')
+        for event in out.applied:
+            self.get_logger().info(f't = {self.core.time_ns * 1e-9:.3f} s: '
+                                   f'{describe_event(event)} '
+                                   f'(mass now {self.core.plant.mass_kg:.3f} kg)')
         plant = self.core.plant
         state = plant.state
         velocity_body = rotate_world_to_body(state.quaternion_xyzw, state.velocity_m_s)
@@ -380,6 +397,17 @@ class QuadSimNode(Node):
         else:
             self.get_logger().info(f'failsafe ended: {why}; following the commands again')
 
+    def _publish_diagnostics(self) -> None:
+        if self.failsafe_active:
+            level, message = diagnostics.WARN, 'land failsafe: no valid wrench command'
+        elif self.command is None:
+            level, message = diagnostics.OK, 'resting: no wrench command yet'
+        else:
+            level, message = diagnostics.OK, 'flying the commands'
+        self.pub_diagnostics.publish(diagnostics_msg(
+            self.get_clock().now().to_msg(), self.get_fully_qualified_name(), level, message,
+            {**self.summary(), 'failsafe_active': self.failsafe_active}))
+
     def _failsafe_command(self) -> tuple:
         state = self.core.plant.state
         return self.failsafe.command(state.position_m, state.velocity_m_s,
@@ -393,7 +421,8 @@ class QuadSimNode(Node):
         report = self.core.end_tick(command)
         if report is not None and report.saturated:
             self.counters['saturated_ticks'] += 1
-            self.throttled.warn('saturation', f'rotor saturation: {report}')
+            self.throttled.warn('saturation', f't = {self.core.time_ns * 1e-9:.3f} s: '
+                                              f'{report.describe()}')
         self.counters['ticks'] += 1
 
     def _realtime_tick(self) -> None:
@@ -511,6 +540,17 @@ class QuadSimNode(Node):
                 'wall_ticking_s': round(ticking_s, 3),
                 'late_inputs': self.gate.late_inputs,
                 'sim_time_s': self.core.time_ns * 1e-9, 'final_mass_kg': plant.mass_kg}
+
+
+def describe_event(event) -> str:
+    """One log line's words for an applied event, with units."""
+    if isinstance(event, PayloadDrop):
+        return f'released {event.mass_kg:g} kg of payload'
+    if isinstance(event, PayloadFlow):
+        rates = ', '.join(f'{rate:g} kg/s at +{t:g} s' for t, rate in event.profile)
+        return f'payload flow {rates}'
+    fx, fy, fz = event.force_n
+    return f'disturbance force ({fx:g}, {fy:g}, {fz:g}) N in world'
 
 
 def _event_topic(event) -> str:

@@ -105,6 +105,17 @@ def test_saturation_clips_to_limits_and_reports(vehicle, mixer):
     np.testing.assert_allclose(report.achieved_wrench, [200.0, 0.3, -0.2, 0.05], atol=1e-12)
 
 
+def test_a_saturation_is_described_in_one_line_with_units(vehicle, mixer):
+    text = mixer.allocate([1.2 * vehicle.max_thrust_n, 0.0, 0.0, 0.0]).describe()
+    assert '\n' not in text
+    assert text.startswith('rotor saturation: rotor 1, 2, 3, 4 at the maximum speed; ')
+    assert f'asked U1 {1.2 * vehicle.max_thrust_n:.1f} N' in text
+    assert f'got U1 {vehicle.max_thrust_n:.1f} N' in text
+    low = mixer.allocate([0.0, 0.5, 0.0, 0.0]).describe()
+    assert 'rotor 2 at the minimum speed' in low and 'maximum' not in low
+    assert 'U2 0.50, U3 0.00, U4 0.00 N m; got U1' in low
+
+
 def test_report_arrays_are_read_only(mixer):
     report = mixer.allocate([100.0, 0, 0, 0])
     with pytest.raises(ValueError):
