@@ -66,6 +66,11 @@ def load_report(out_dir: Path) -> dict:
     return json.loads((out_dir / 'report.json').read_text())
 
 
+def load_summaries(out_dir: Path) -> dict:
+    """node -> its summary counters (``summaries.json``: the console shows them as prose)."""
+    return json.loads((out_dir / 'summaries.json').read_text())
+
+
 def kill(pid: int, signum=signal.SIGKILL) -> None:
     """Send ``signum`` to ``pid``."""
     os.kill(pid, signum)

@@ -37,7 +37,7 @@ from ib_position_controller.conversions import trajectory_msg
 from ib_position_controller.reference import TrajectoryPoint
 from quad_sim.bag import open_bag
 
-from system_helpers import start_run_scenario, wait_for_file_text
+from system_helpers import load_summaries, start_run_scenario, wait_for_file_text
 
 SCHEDULE = load_schedule()
 TICK_NS = SCHEDULE.tick_ns
@@ -297,14 +297,14 @@ def test_bad_messages_on_every_topic_are_refused_and_the_vehicle_keeps_hovering(
                           for text in texts)]
     assert not missing, missing
     # ... and counted every one of them, and nothing else, in rejected_messages.
+    counters = load_summaries(tmp_path)
     for node in (SIM, POSITION, ATTITUDE, ESTIMATOR):
         expected = sum(count for (topic, _), count in attacked.items()
                        if node in TOPICS[topic][2])
-        summary = re.search(rf'^\s*{node}: ticks \d+, missed_deadlines \d+, '
-                            r'rejected_messages (\d+)', run_log, re.MULTILINE)
-        assert summary, run_log
-        assert int(summary.group(1)) == expected, (node, run_log)
-    assert 'failsafe_activations 0' in run_log          # the simulator never lost command
+        assert counters[node]['rejected_messages'] == expected, (node, counters[node])
+        # ... and the run said so where the user looks.
+        assert f'WARNING: {node}: refused {expected} invalid message' in run_log, run_log
+    assert counters[SIM]['failsafe_activations'] == 0   # the simulator never lost command
 
     # From the bag: the simulator's states (on the tick grid) are all there and finite, and
     # the vehicle held its setpoint throughout the injection; the injected odometry

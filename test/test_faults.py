@@ -29,8 +29,9 @@ from quad_common.isolation import find_executable
 
 from quad_sim.bag import open_bag
 
-from system_helpers import (kill, node_pid, odometry_positions, pid_alive, run_scenario,
-                            start_run_scenario, wait_for_count, wait_until_ticking)
+from system_helpers import (kill, load_summaries, node_pid, odometry_positions, pid_alive,
+                            run_scenario, start_run_scenario, wait_for_count,
+                            wait_until_ticking)
 
 SCHEDULE = load_schedule()
 #: constant_mass flies to this point (config/scenarios/constant_mass.yaml).
@@ -158,20 +159,20 @@ def test_restart_on_failure_restarts_each_controller_and_the_vehicle_flies_on(tm
     assert 'node mass_estimator exited with code -9' in log
     assert 'node attitude_controller stopped answering (nothing on /quad/wrench_cmd' in log
     restarts = {}
+    counters = load_summaries(tmp_path)
     for node, _ in faults:
-        summary = log.split(f'  {node}: ')[1].split('\n')[0]
-        restarts[node] = int(summary.split('restarts ')[1].split(',')[0])
-        assert 1 <= restarts[node] <= 3, summary
+        restarts[node] = counters[node]['restarts']
+        assert 1 <= restarts[node] <= 3, counters[node]
+        assert f'WARNING: {node}: was restarted {restarts[node]} time' in log, log
         last = (tmp_path / 'logs' / f'{node}.restart-{restarts[node]}.log').read_text()
         assert 'QUAD_SUMMARY' in last                       # it ran to the end of the run
     assert 'note: scenario_player exited with code -9' in log
     # Before it died, the player sent the restarted position controller its setpoint again.
     assert 'new subscriber on /quad/setpoint/pose: sent its 1 stamped setpoints again' in \
         (tmp_path / 'logs' / 'scenario_player.log').read_text()
-    position_summary = log.split('  position_controller: ')[1].split('\n')[0]
     flew_to_setpoint = restarts['position_controller'] == 1
     if flew_to_setpoint:
-        assert 'setpoints_applied 1' in position_summary
+        assert counters['position_controller']['setpoints_applied'] == 1
 
     ticks = round(duration_s / SCHEDULE.tick_period_s)
     bag = _assert_bag_closed_and_readable(tmp_path / 'bag', min_odometry=ticks + 1)

@@ -45,7 +45,7 @@ from quad_common.qos import EVENT_QOS, STREAM_QOS
 from quad_sim.bag import open_bag
 from quad_sim.fuzz import INPUT_TOPICS, MESSAGE_TYPES, STREAM_TOPICS, HostileMessages
 
-from system_helpers import run_scenario, start_run_scenario, wait_for_file_text
+from system_helpers import load_summaries, run_scenario, start_run_scenario, wait_for_file_text
 
 SCHEDULE = load_schedule()
 VEHICLE = load_vehicle()
@@ -191,17 +191,6 @@ def simulator_odometry(bag_dir, injected: collections.Counter) -> list[bytes]:
     return kept
 
 
-def summaries(run_log: str) -> dict[str, dict[str, int]]:
-    """node -> its summary counters, from run_scenario's output."""
-    out = {}
-    for node in NODES:
-        line = re.search(rf'^\s*{node}: (ticks .*)$', run_log, re.MULTILINE)
-        assert line, (node, run_log[-4000:])
-        out[node] = {key: int(value) for key, value in
-                     re.findall(r'(\w+) (\d+)(?:,|$)', line.group(1))}
-    return out
-
-
 @pytest.fixture(scope='module')
 def clean_odometry(tmp_path_factory):
     out = tmp_path_factory.mktemp('clean')
@@ -251,7 +240,8 @@ def test_fuzzed_run_flies_exactly_like_a_clean_one(tmp_path, clean_odometry):
         f'odometry differs from tick {first_difference} (t = ' \
         f'{first_difference * SCHEDULE.tick_period_s:.3f} s) on'
 
-    counters = summaries(run_log)
+    counters = load_summaries(tmp_path)
+    assert set(NODES) <= set(counters), (counters, run_log[-4000:])
     print('refusals (node: counted / sent):', {node: (counters[node]['rejected_messages'],
                                                       fuzzer.expected[node]) for node in NODES})
     for node in NODES:

@@ -2,7 +2,8 @@
 
 Durations are shortened (the full ones are `make run`'s); each run must
 complete, record a bag whose message counts follow the configured rates, and
-meet the scenario's pass criteria in a report computed from that bag.
+meet the scenario's pass criteria in a report computed from that bag (exit 0:
+a run that fails them exits 3), printed with the verdict.
 """
 
 import pytest
@@ -61,3 +62,9 @@ def test_scenario_completes_records_and_passes(name, tmp_path):
     failed = [c for c in report['criteria'] if c['status'] == 'fail']
     assert not failed, f'{name}: failed criteria {failed}'
     assert report['missed_deadlines'] == 0
+    # Exit 0 said the criteria passed; the console says which, and no warning.
+    applicable = [c for c in report['criteria'] if c['status'] != 'n/a']
+    assert f'  verdict: PASS ({len(applicable)} of {len(applicable)} criteria passed' in \
+        result.stdout, result.stdout
+    assert result.stdout.count('  PASS  ') == len(applicable), result.stdout   # one a line
+    assert 'WARNING' not in result.stdout, result.stdout

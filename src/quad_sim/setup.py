@@ -29,6 +29,7 @@ setup(
             'bag_record = quad_sim.record:main',
             'bag_replay = quad_sim.replay:main',
             'tune_gains = quad_sim.tuning.cli:main',
+            'quad_cmd = quad_sim.command:main',
         ],
     },
 )

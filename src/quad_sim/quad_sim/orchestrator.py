@@ -3,26 +3,33 @@
     run_scenario NAME [--controller fo_ib|pid] [--compare] [--mode lockstep|realtime]
                  [--duration S] [--out DIR] [--estimator lyapunov|kalman] [--no-report]
                  [--restart-on-failure] [--silence-timeout S] [--rt-priority P]
+                 [--params-file FILE]... [--no-fail-on-criteria]
 
 What a run does (there is no ``launch`` here, so this is the launch file):
 
 1. Validates the vehicle, the schedule, the scenario and the controller set's
    parameter file (``config/<set>.yaml``: YAML syntax, unknown parameters,
    invalid values) before anything starts, so that a typo fails at once with
-   a message naming file, key and problem (exit 2, no node started).
+   a message naming file, key and problem (exit 2, no node started). Each
+   ``--params-file`` is validated the same way, merged over the set's file
+   in order (:func:`controller_parameters`); the merge is written to
+   ``DIR/params.yaml``, the one parameter file the controller nodes read.
 2. Leases a private ROS domain (localhost discovery: concurrent runs do not
    hear each other) and starts, each as its own process with its output in
    ``DIR/logs/<node>.log``: the recorder, the simulator, the mass estimator
    (``fo_ib`` only), the position and attitude controllers and the scenario
    player. In lockstep the simulator does not tick before every peer is up
    (its start barrier).
-3. Prints a progress line (sim time, wall time, real-time factor) while the
-   simulator flies the scenario's duration; it exits by itself at the end.
-   Meanwhile it watches every node (below).
+3. Shows the progress (:class:`Progress`: sim time, real-time factor, ETA)
+   while the simulator flies the scenario's duration; it exits by itself at
+   the end. Meanwhile it watches every node (below).
 4. Stops every node (SIGINT, then SIGKILL for what will not stop), the
    recorder last so that it has everything, collects each node's summary
-   (ticks, missed deadlines, rejected messages, restarts) and writes the
-   report and figures from the bag (``DIR/report.json``, ``DIR/figures/``).
+   (ticks, missed deadlines, rejected messages, restarts; printed one
+   readable line per node, kept as JSON in ``DIR/summaries.json``), warns
+   of every non-zero safety counter (:data:`SAFETY_COUNTERS`), writes the
+   report and figures from the bag (``DIR/report.json``, ``DIR/figures/``)
+   and prints the scenario's pass criteria and the verdict.
 
 Failures. A node is dead when its process exits, or when it stops answering:
 :class:`RunWatcher` subscribes one output of each node (:data:`HEARTBEATS`;
@@ -47,16 +54,22 @@ gets the setpoints again from the scenario player. The restarted node's gate
 opens at the first tick it sees (:class:`quad_common.lockstep.TickGate`); the
 simulator holds the last command meanwhile, and the missed deadlines that
 costs are counted in the summaries, not fatal. The run exits 0 if it
-completed. Never restarted: the simulator (its state is the plant; a new one
-would be a new flight from the ground at t = 0) and the recorder (a bag
-cannot be continued by another process; ``bag_info --recover`` reads the one
-it left up to its last complete chunk): either one dying ends the run.
+completed (and passed its criteria). Never restarted: the simulator (its
+state is the plant; a new one would be a new flight from the ground at
+t = 0) and the recorder (a bag cannot be continued by another process;
+``bag_info --recover`` reads the one it left up to its last complete
+chunk): either one dying ends the run.
 
 The scenario player exiting after the simulator's first tick is not a
 failure in lockstep: the start barrier waited for its whole program, which
 was delivered before tick 0; the run notes it and flies on. (A restarted
 position controller then gets no setpoints again and holds where it is.)
-Exit 0 only if the run completed.
+
+Exit status (:data:`EXIT_CODES`): 0 the run completed and passed its
+criteria (or none applied, or ``--no-report``), 1 the run failed (a node
+died or stopped answering), 2 configuration or usage error (nothing
+started), 3 the run completed and failed its criteria (0 with
+``--no-fail-on-criteria``), 130 interrupted.
 
 Realtime scheduling. ``--rt-priority P`` (realtime mode only) puts every
 thread of the simulator and the attitude controller (500 Hz) under SCHED_FIFO
@@ -86,10 +99,23 @@ from quad_common.isolation import DomainLease, NodeProcess, start_node
 from quad_common.node_base import SUMMARY_MARKER
 
 from quad_sim.engine import build_controller_set
+from quad_sim.metrics import FAIL, NOT_APPLICABLE, PASS
 from quad_sim.scenario import CONTROLLER_SETS, Scenario, load_scenario
 
 ESTIMATORS = ('lyapunov', 'kalman')
 LOG_TAIL_LINES = 15
+
+#: ``run_scenario``'s exit status and what it means.
+#: The scenario a live session starts with: take off and hover (config/scenarios/live.yaml).
+LIVE_SCENARIO = 'live'
+
+EXIT_CODES = {0: 'the run completed and passed its pass criteria (or none applied, or '
+                 '--no-report)',
+              1: 'the run failed: a node died or stopped answering, or it did not finish',
+              2: 'configuration or usage error (nothing was started)',
+              3: 'the run completed and failed its pass criteria (--no-fail-on-criteria: 0)',
+              130: 'interrupted (Ctrl-C): the nodes were stopped, the bag so far is kept'}
+EXIT_FAILED_CRITERIA = 3
 
 
 @dataclass(frozen=True)
@@ -122,6 +148,143 @@ def validate_controller_set(controller_set: str, scenario: Scenario, estimator: 
         raise ConfigError(str(path), '', 'parameter file of the controller set is missing')
     build_controller_set(controller_set, load_vehicle(), load_schedule(), path, estimator,
                          nominal_mass_kg=scenario.initial_mass_kg)
+
+
+def controller_nodes(controller_set: str) -> tuple[str, ...]:
+    """The nodes of a controller set that read its parameter file, in start order."""
+    estimator = ('mass_estimator',) if controller_set == 'fo_ib' else ()
+    return (*estimator, 'position_controller', 'attitude_controller')
+
+
+#: The run's own option for a parameter it sets on the command line (for the
+#: message refusing it in a ``--params-file``).
+_COMMAND_LINE_OPTIONS = {'method': '--estimator', 'mode': '--mode',
+                         'realtime.priority': '--rt-priority',
+                         'nominal_mass_kg': "the scenario's initial mass",
+                         'config_dir': '$QUAD_CONFIG_DIR', 'use_sim_time': '--mode'}
+
+
+@dataclass(frozen=True)
+class ControllerParameters:
+    """The parameters a run's controller nodes fly with: their files merged, and the command line.
+
+    Attributes
+    ----------
+    controller_set : str
+    sources : tuple of pathlib.Path
+        The set's file, then each ``--params-file``, in the order applied (a
+        later file's value wins, as with several ``--params-file`` in ROS 2).
+    nodes : dict of str to dict
+        Node name -> its parameters from the files (dotted names), less those
+        in ``command_line``.
+    command_line : dict of str to dict
+        Node name -> the parameters ``run_scenario`` gives it with ``-p``,
+        which win over any parameter file.
+    """
+
+    controller_set: str
+    sources: tuple
+    nodes: dict
+    command_line: dict = field(default_factory=dict)
+
+    def text(self) -> str:
+        """A ROS 2 parameter file, one section per node (what ``DIR/params.yaml`` holds)."""
+        import yaml
+        sources = ', then '.join(str(p) for p in self.sources)
+        lines = [f'# Parameters the {self.controller_set} controller nodes flew with, written '
+                 'by run_scenario:', f'# {sources} (a later file wins).',
+                 f'# Fly them again: run_scenario SCENARIO --controller {self.controller_set} '
+                 '--params-file <this file>']
+        for node, values in self.nodes.items():
+            given = {k: v for k, v in self.command_line.get(node, {}).items()
+                     if not k.startswith('start_barrier.')}   # wiring, not flight
+            if given:
+                lines.append(f'# {node} also gets, on its command line (winning over this '
+                             'file): ' + ', '.join(f'{k} {v}' for k, v in given.items()))
+            lines.append(yaml.safe_dump({f'/quad/{node}': {'ros__parameters': values}},
+                                        sort_keys=False, default_flow_style=False,
+                                        width=1000).rstrip())
+        return '\n'.join(lines) + '\n'
+
+    def write(self, path: Path) -> Path:
+        path.write_text(self.text(), encoding='utf-8')
+        return path
+
+
+def controller_parameters(controller_set: str, scenario: Scenario, estimator: str,
+                          extra_files=(), command_line: Optional[dict] = None
+                          ) -> ControllerParameters:
+    """Validate the set's parameter file and each extra one, merged in order.
+
+    The set's file is validated by :func:`validate_controller_set`. Each file
+    of ``extra_files`` (``--params-file``) must be a ROS 2 parameter file
+    whose sections are ``/**`` or nodes of the set; its values are checked
+    against the node's parameter specs as the set's are (unknown name, type,
+    range), and the set is built again with every file so far merged in, so
+    that a value valid alone but not with the rest is blamed on the file that
+    brought it. A parameter of ``command_line`` (node -> what ``run_scenario``
+    passes with ``-p``) or ``use_sim_time`` in an extra file is refused: the
+    command line wins, so the file's value would silently not fly.
+
+    Raises ConfigError naming the file, the node's section and the key.
+    """
+    from fo_attitude_controller import parameters as attitude_parameters
+    from ib_position_controller import stage as position_stage
+    from mass_estimator import stage as estimator_stage
+    from quad_common.config import load_yaml_file
+    from quad_common.param_spec import load_node_parameters, resolve
+
+    from quad_sim.engine import COMMON_PARAMETERS
+
+    validate_controller_set(controller_set, scenario, estimator)
+    command_line = command_line or {}
+    specs = {module.NODE_NAME: module.PARAMETERS
+             for module in (attitude_parameters, position_stage, estimator_stage)}
+    nodes = controller_nodes(controller_set)
+    set_path = params_file(controller_set)
+    sections = {'/**', *(f'/quad/{n}' for n in nodes), *(f'quad/{n}' for n in nodes)}
+    merged = {node: load_node_parameters(set_path, f'/quad/{node}') for node in nodes}
+    given: dict[str, dict] = {node: {} for node in nodes}    # from the extra files so far
+    vehicle, schedule = load_vehicle(), load_schedule()
+    sources = [set_path]
+    for index, path in enumerate(Path(f) for f in extra_files):
+        if not path.is_file():
+            raise ConfigError(str(path), '', 'no such parameter file')
+        data = load_yaml_file(path)
+        if not isinstance(data, dict):
+            raise ConfigError(str(path), '', 'a parameter file must map node names to sections')
+        for key in data:
+            if key not in sections:
+                raise ConfigError(str(path), str(key), f'no node of the {controller_set} set '
+                                  'reads this section (its controller nodes: '
+                                  f'{", ".join("/quad/" + n for n in nodes)}; or /**)')
+        for node in nodes:
+            source = f'{path} [/quad/{node}]'
+            values = load_node_parameters(path, f'/quad/{node}')
+            for key in values:
+                if key in command_line.get(node, {}) or key == 'use_sim_time':
+                    option = _COMMAND_LINE_OPTIONS.get(key)
+                    raise ConfigError(source, key, 'set by run_scenario on the node\'s command '
+                                      f'line{f" ({option})" if option else ""}, which wins '
+                                      'over any parameter file')
+            resolve(specs[node], values, source, ignore=COMMON_PARAMETERS)
+            given[node].update(values)
+        try:
+            build_controller_set(controller_set, vehicle, schedule, set_path, estimator,
+                                 nominal_mass_kg=scenario.initial_mass_kg, overrides=given)
+        except ConfigError as exc:
+            section = exc.source[len(str(set_path)):] \
+                if exc.source.startswith(str(set_path)) else ''
+            over = set_path.name + (' and the files before it' if index else '')
+            raise ConfigError(f'{path}{section}', exc.key,
+                              f'{exc.problem} (merged over {over})') from exc
+        sources.append(path)
+    for node in nodes:
+        merged[node].update(given[node])
+        merged[node] = {k: v for k, v in merged[node].items()
+                        if k not in command_line.get(node, {})}
+    return ControllerParameters(controller_set, tuple(sources), merged,
+                                {n: dict(command_line.get(n, {})) for n in nodes})
 
 
 #: Outputs of the simulator the recorder alone subscribes (besides /quad/odom).
@@ -184,9 +347,11 @@ def _ready_params(outputs: dict[str, int]) -> dict:
 
 def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: float,
              bag_dir: Path, estimator: str, watched: bool = True,
-             rt_priority: int = 0) -> list[NodePlan]:
+             rt_priority: int = 0, params_path: Optional[Path] = None) -> list[NodePlan]:
     """The processes of one run, in start order (recorder first).
 
+    ``params_path``: the parameter file of the controller nodes (default: the
+    set's, ``config/<set>.yaml``; a run gives them ``DIR/params.yaml``).
     ``watched``: the orchestrator subscribes the nodes' heartbeats (the
     readiness counts include it). ``rt_priority`` (realtime mode): the
     SCHED_FIFO priority of the 500 Hz simulator and attitude controller;
@@ -221,7 +386,7 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
         'start_barrier.subscribers': [f'{topic}={2 if topic == topics.CLOCK else 1}'
                                       for topic in SIM_RECORDED],
         'start_barrier.scenario_player': True, **fast}))
-    set_file = ('--ros-args', '--params-file', str(params_file(controller_set)))
+    set_file = ('--ros-args', '--params-file', str(params_path or params_file(controller_set)))
     if controller_set == 'fo_ib':
         plans.append(NodePlan('mass_estimator', 'mass_estimator', 'mass_estimator_node',
                               params={**common, 'method': estimator,
@@ -243,6 +408,16 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
                           params={**common, 'scenario': scenario.source,
                                   'min_subscribers': 2}))   # the receiver and the recorder
     return plans
+
+
+def command_line_parameters(scenario: Scenario, controller_set: str, mode: str, estimator: str,
+                            watched: bool = True, rt_priority: int = 0) -> dict[str, dict]:
+    """Controller node -> the parameters :func:`plan_run` gives it with ``-p``."""
+    nodes = controller_nodes(controller_set)
+    return {plan.name: dict(plan.params)
+            for plan in plan_run(scenario, controller_set, mode, scenario.duration_s,
+                                 Path('bag'), estimator, watched, rt_priority)
+            if plan.name in nodes}
 
 
 def _start(lease: DomainLease, plan: NodePlan, log_dir: Path, restart: int = 0,
@@ -293,28 +468,129 @@ def _stop_all(processes: dict[str, NodeProcess]) -> None:
 
 
 class Progress:
-    """One progress line, rewritten in place on a terminal."""
+    """The progress of a flight: sim time, real-time factor and ETA.
+
+    On a terminal a bar redrawn in place (every :attr:`TTY_PERIOD_S`);
+    elsewhere (a log, a pipe) one line per :attr:`LOG_PERIOD_S` of wall time.
+    The real-time factor and the ETA come from the rate since the simulator
+    first moved, so the start-up (nodes importing, discovery) does not skew
+    them; before that there is no ETA. Cheap: between lines :meth:`update`
+    reads the clock and returns.
+    """
+
+    LOG_PERIOD_S = 1.0
+    TTY_PERIOD_S = 0.2
+    BAR_WIDTH = 24
 
     def __init__(self, duration_s: float, stream=sys.stdout):
         self.duration_s = duration_s
         self.stream = stream
+        self.tty = bool(getattr(stream, 'isatty', lambda: False)())
+        self.period_s = self.TTY_PERIOD_S if self.tty else self.LOG_PERIOD_S
         self.start = time.monotonic()
-        self._last_print = 0.0
+        self._due = self.start    # next output, on a grid of periods from the start
+        self._moving: Optional[tuple[float, float]] = None   # (wall, sim) s when sim first moved
+        self._drawn = 0           # characters of the bar now on the terminal line
 
     def update(self, sim_time_s: float, force: bool = False) -> None:
+        """Show ``sim_time_s`` (s) if a period passed; ``force``: now, and end the line."""
         now = time.monotonic()
-        # A terminal gets a line rewritten every second; a log file one per 10 s.
-        period_s = 1.0 if self.stream.isatty() else 10.0
-        if not force and now - self._last_print < period_s:
+        if self._moving is None and sim_time_s > 0.0:
+            self._moving = (now, sim_time_s)
+        if not force and now < self._due - 1e-6:
             return
-        self._last_print = now
+        # On the grid, not a period after the last output: the caller's loop
+        # (0.2 s plus its work) would otherwise stretch every period.
+        self._due += self.period_s * max(1, math.floor((now - self._due) / self.period_s) + 1)
         sim_time_s = min(sim_time_s, self.duration_s)   # realtime: the simulator's exit
-        wall = now - self.start
-        rtf = sim_time_s / wall if wall > 0 else 0.0
-        end = '\r' if self.stream.isatty() and not force else '\n'
-        self.stream.write(f'  sim {sim_time_s:7.2f} / {self.duration_s:g} s | wall '
-                          f'{wall:6.1f} s | real-time factor {rtf:5.2f}{end}')
+        wall_s = now - self.start
+        rtf = eta = None
+        if self._moving is not None and now > self._moving[0] and sim_time_s > self._moving[1]:
+            rtf = (sim_time_s - self._moving[1]) / (now - self._moving[0])
+            eta = (self.duration_s - sim_time_s) / rtf
+        rtf_text = '  -- ' if rtf is None else f'{rtf:5.2f}'
+        eta_text = '--' if eta is None else _duration_text(eta)
+        if not self.tty:
+            self.stream.write(f'  sim {sim_time_s:7.2f} / {self.duration_s:g} s | wall '
+                              f'{wall_s:6.1f} s | real-time factor {rtf_text} | ETA {eta_text}\n')
+            self.stream.flush()
+            return
+        done = sim_time_s / self.duration_s if self.duration_s > 0 else 1.0
+        filled = int(round(done * self.BAR_WIDTH))
+        line = (f'  [{"#" * filled}{"." * (self.BAR_WIDTH - filled)}] {100 * done:3.0f} %  '
+                f'sim {sim_time_s:.2f} / {self.duration_s:g} s  real-time factor {rtf_text}  '
+                f'ETA {eta_text}  wall {wall_s:.1f} s')
+        # Pad over a longer previous line; the cursor stays on the line until the end.
+        self.stream.write('\r' + line.ljust(self._drawn) + ('\n' if force else ''))
+        self._drawn = 0 if force else len(line)
         self.stream.flush()
+
+    def newline(self) -> None:
+        """End the bar being drawn, so that other output starts on a line of its own."""
+        if self._drawn:
+            self.stream.write('\n')
+            self._drawn = 0
+
+
+class LiveStatus:
+    """The status line of a live session (``quad_cmd status``'s, from inside the run).
+
+    Same interface as :class:`Progress`: on a terminal redrawn in place, else
+    one line per second. It reads the run's domain with its own node
+    (:class:`quad_sim.command.Commander`).
+    """
+
+    def __init__(self, domain_id: int, stream=sys.stdout):
+        from quad_sim.command import Commander, StatusView
+        self.stream = stream
+        self.tty = bool(getattr(stream, 'isatty', lambda: False)())
+        self.period_s = Progress.TTY_PERIOD_S * 2.5 if self.tty else Progress.LOG_PERIOD_S
+        self.commander = Commander(timeout_s=10.0, domain_id=domain_id)
+        self.view = StatusView(self.commander)
+        self._due = time.monotonic() + self.period_s
+        self._drawn = 0
+
+    def update(self, sim_time_s: float, force: bool = False) -> None:
+        """Take the messages that came in; show the line if a period passed."""
+        self.commander.spin_some()
+        now = time.monotonic()
+        if not force and now < self._due:
+            return
+        self._due = now + self.period_s
+        line = '  ' + self.view.line()
+        if self.tty:
+            self.stream.write('\r' + line.ljust(self._drawn))
+            self._drawn = len(line)
+        else:
+            self.stream.write(line + '\n')
+        self.stream.flush()
+
+    def newline(self) -> None:
+        if self._drawn:
+            self.stream.write('\n')
+            self._drawn = 0
+
+    def close(self) -> None:
+        self.commander.close()
+
+
+def live_banner(domain_id: int, duration_s: float) -> str:
+    """How to command a live session from another terminal."""
+    until = f'for {duration_s:g} s' if duration_s > 0 else 'until Ctrl-C'
+    cmd = f'ROS_DOMAIN_ID={domain_id} scripts/ros2run quad_sim quad_cmd'
+    return (f'  live session on ROS domain {domain_id}, {until} (Ctrl-C ends it; the bag and '
+            'the report are kept). From another terminal:\n'
+            f'    {cmd} goto 1 1 2          # fly to (1, 1, 2) m\n'
+            f'    {cmd} drop 2.5            # release 2.5 kg\n'
+            f'    {cmd} status              # the live line, in that terminal\n')
+
+
+def _duration_text(seconds: float) -> str:
+    """``95.2`` -> ``1 min 35 s``; under a minute ``12.3 s``."""
+    if seconds < 60.0:
+        return f'{seconds:.1f} s'
+    minutes, rest = divmod(int(round(seconds)), 60)
+    return f'{minutes} min {rest:02d} s'
 
 
 class RunWatcher:
@@ -493,8 +769,19 @@ RESTART_GRACE_S = 20.0
 
 def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, out_dir: Path,
         estimator: str = 'lyapunov', stream=sys.stdout,
-        supervision: Supervision = Supervision(), rt_priority: int = 0) -> dict:
+        supervision: Supervision = Supervision(), rt_priority: int = 0,
+        parameters: Optional[ControllerParameters] = None, live: bool = False) -> dict:
     """Run one scenario with one controller set; return the node summaries.
+
+    ``parameters``: what the controller nodes fly with (default: the set's
+    file alone), written to ``out_dir/params.yaml``, the file they read. The
+    summaries are written to ``out_dir/summaries.json`` as well.
+
+    ``live`` (realtime mode): a live session. ``duration_s`` 0 flies until
+    Ctrl-C (SIGINT), which ends the session like the end of a run (every
+    node stopped, the bag closed, the summaries returned); the progress line
+    is the live status (:class:`LiveStatus`) and the domain is printed with
+    a ``quad_cmd`` example, for commands from another terminal.
 
     Raises RunFailed if a node died or stopped answering (and was not
     restarted) or the simulator did not finish. A restarted node's summary
@@ -507,8 +794,15 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
     log_dir.mkdir(parents=True, exist_ok=True)
     schedule = load_schedule()
     watched = supervision.silence_timeout_s > 0
+    if parameters is None:
+        parameters = controller_parameters(
+            controller_set, scenario, estimator, (),
+            command_line_parameters(scenario, controller_set, mode, estimator, watched,
+                                    rt_priority))
+    params_path = parameters.write(out_dir / 'params.yaml')
     plans = {plan.name: plan for plan in plan_run(scenario, controller_set, mode, duration_s,
-                                                  bag_dir, estimator, watched, rt_priority)}
+                                                  bag_dir, estimator, watched, rt_priority,
+                                                  params_path)}
     every_ticks = {'quad_sim': 1, 'attitude_controller': schedule.attitude_every_ticks,
                    'position_controller': schedule.position_every_ticks,
                    'mass_estimator': schedule.estimator_every_ticks}
@@ -523,6 +817,8 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
     restarts: dict[str, int] = {}
     ended: set[str] = set()      # nodes whose exit is not a failure (see below)
     watcher = None
+    progress = None             # Progress, or LiveStatus in a live session
+    endless = live and duration_s <= 0
 
     def write_pids() -> None:
         # For tools and tests that need to signal one node of a running run.
@@ -550,6 +846,7 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
             processes[name] = _start(lease, plans[name], log_dir, count + 1, extra)
             watcher.forget(name, RESTART_GRACE_S)
             write_pids()
+            progress.newline()
             stream.write(f'  node {name} {problem} {when}; restarted ({count + 1} of at most '
                          f'{MAX_RESTARTS}), log {processes[name].log_path}\n')
             stream.flush()
@@ -564,18 +861,8 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
         raise RunFailed(f'node {name} {problem} {when}{why}; its last log lines:\n'
                         f'{_tail(process)}')
 
-    try:
-        watcher = RunWatcher(lease.domain_id, heartbeats, schedule.tick_ns,
-                             lockstep=mode == 'lockstep')
-        for plan in plans.values():
-            processes[plan.name] = _start(lease, plan, log_dir)
-        write_pids()
-        stream.write(f'{scenario.name} / {controller_set} ({mode}): {len(processes)} nodes on '
-                     f'ROS domain {lease.domain_id}, logs in {log_dir}\n')
-        progress = Progress(duration_s, stream)
-        sim = processes['quad_sim']
-        wall_limit = time.monotonic() + max(600.0, 60.0 * duration_s) if mode == 'lockstep' \
-            else time.monotonic() + duration_s + 60.0
+    def watch(sim: NodeProcess, wall_limit: float) -> None:
+        """Until the simulator exits: restart or fail dead and silent nodes, show progress."""
         while sim.process.poll() is None:
             for name in list(processes):
                 code = processes[name].process.poll()
@@ -586,6 +873,7 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
                     # Lockstep: the simulator's start barrier waited for all of the
                     # player's events, so its program was delivered before tick 0.
                     ended.add(name)
+                    progress.newline()
                     stream.write(f'  note: scenario_player exited with code {code} at sim '
                                  f'time {watcher.sim_time_s:.2f} s, after its program was '
                                  'delivered; flying on\n')
@@ -594,9 +882,13 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
             # After its last tick the simulator publishes nothing more while it
             # shuts down (waiting, up to ACK_TIMEOUT_S, for the acknowledgements
             # of readers that died): that is not silence.
-            flown = (watcher.sim_time_s >= duration_s - 0.5 * schedule.tick_period_s
-                     if mode == 'lockstep' else watcher.ticking_since is not None
-                     and time.monotonic() - watcher.ticking_since >= duration_s)
+            if endless:
+                flown = False
+            elif mode == 'lockstep':
+                flown = watcher.sim_time_s >= duration_s - 0.5 * schedule.tick_period_s
+            else:
+                flown = (watcher.ticking_since is not None
+                         and time.monotonic() - watcher.ticking_since >= duration_s)
             if watched and not flown:
                 quiet = watcher.silent(watched_every, supervision.silence_timeout_s)
                 if quiet is not None:
@@ -610,13 +902,50 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
                                 f'{watcher.sim_time_s:.2f} s); simulator log:\n{_tail(sim)}')
             watcher.spin(0.2)
             progress.update(watcher.sim_time_s)
-        progress.update(watcher.sim_time_s, force=True)
-        if sim.process.returncode != 0:
-            raise RunFailed(f'node quad_sim exited with code {sim.process.returncode} at sim '
-                            f'time {watcher.sim_time_s:.2f} s; its last log lines:\n'
-                            f'{_tail(sim)}')
-        watcher.spin(DRAIN_S)
+
+    try:
+        watcher = RunWatcher(lease.domain_id, heartbeats, schedule.tick_ns,
+                             lockstep=mode == 'lockstep')
+        for plan in plans.values():
+            processes[plan.name] = _start(lease, plan, log_dir)
+        write_pids()
+        stream.write(f'{scenario.name} / {controller_set} ({mode}): {len(processes)} nodes on '
+                     f'ROS domain {lease.domain_id}, logs in {log_dir}\n'
+                     f'  parameters: {", then ".join(str(p) for p in parameters.sources)}; '
+                     f'as flown: {params_path}\n')
+        if live:
+            stream.write(live_banner(lease.domain_id, duration_s))
+            progress = LiveStatus(lease.domain_id, stream)
+        else:
+            progress = Progress(duration_s, stream)
+        stream.flush()
+        sim = processes['quad_sim']
+        wall_limit = (math.inf if endless else
+                      time.monotonic() + max(600.0, 60.0 * duration_s) if mode == 'lockstep'
+                      else time.monotonic() + duration_s + 60.0)
+        try:
+            watch(sim, wall_limit)
+        except KeyboardInterrupt:
+            if not live:
+                raise
+            progress.newline()
+            stream.write('  Ctrl-C: ending the live session (nodes stopped, bag closed, '
+                         'report written)\n')
+            interrupted = True
+        else:
+            interrupted = False
+        if not interrupted:
+            progress.update(watcher.sim_time_s, force=True)
+            if sim.process.returncode != 0:
+                raise RunFailed(f'node quad_sim exited with code {sim.process.returncode} at '
+                                f'sim time {watcher.sim_time_s:.2f} s; its last log lines:\n'
+                                f'{_tail(sim)}')
+            watcher.spin(DRAIN_S)
     finally:
+        if progress is not None:
+            progress.newline()
+            if isinstance(progress, LiveStatus):
+                progress.close()
         _stop_all(processes)
         if watcher is not None:
             watcher.close()
@@ -624,21 +953,240 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
     result = summaries(processes)
     for name, count in restarts.items():
         result.setdefault(name, {'node': name})['restarts'] = count
+    (out_dir / 'summaries.json').write_text(json.dumps(result, indent=2) + '\n')
     return result
 
 
-def _print_summary(summary: dict[str, dict], stream) -> int:
-    """One line per node; return the total of missed deadlines."""
-    missed = 0
+# -- what a run prints at its end --------------------------------------------------------
+#: How a field of a node's summary reads in its summary line (a format of the
+#: value). A field not listed reads generically: its name in words and its value.
+SUMMARY_FIELDS = {
+    'ticks': '{} ticks', 'missed_deadlines': '{} missed deadlines',
+    'rejected_messages': '{} rejected messages', 'core_faults': '{} core faults',
+    'saturated_ticks': 'saturated {} ticks', 'failsafe_activations': 'failsafe {} activations',
+    'failsafe_ticks': 'failsafe for {} ticks', 'late_inputs': '{} late inputs',
+    'late_events': '{} late events', 'late_setpoints': '{} late setpoints',
+    'setpoints_applied': '{} setpoints applied', 'stale_terms': '{} stale altitude terms',
+    'restarts': 'restarted {} times', 'geofence_breaches': '{} geofence breaches',
+    'time_mode_refusals': '{} time-mode refusals',
+    'wall_ticking_s': 'ticked for {:.2f} s of wall time', 'sim_time_s': 'to sim time {:.2f} s',
+    'final_mass_kg': 'final mass {:.2f} kg', 'messages': '{} messages',
+    'wall_s': '{:.2f} s of wall time', 'cpu_s': '{:.2f} s of CPU',
+    'published': 'published {} commands', 'resent_setpoints': '{} setpoints resent',
+}
+#: Summary fields the summary line leaves out (said elsewhere, or no news).
+_SUMMARY_SKIPPED = ('node', 'mode', 'bag', 'scenario', 'log_time')
+_UNIT_SUFFIXES = (('_s', 's'), ('_kg', 'kg'), ('_m', 'm'), ('_n', 'N'))
+
+
+def _field_text(key: str, value) -> str:
+    words = key.replace('_', ' ')
+    if key == 'closed':
+        return 'bag closed' if value else 'bag NOT closed'
+    if key == 'topics' and isinstance(value, dict):
+        return f'on {sum(1 for count in value.values() if count)} of {len(value)} topics'
+    if key in SUMMARY_FIELDS and not isinstance(value, (bool, dict, list)):
+        try:
+            return SUMMARY_FIELDS[key].format(value)
+        except (TypeError, ValueError):     # e.g. None where a number was expected
+            return f'{words} {value}'
+    if isinstance(value, bool):
+        return words if value else f'not {words}'
+    if isinstance(value, int):
+        return f'{value} {words}'
+    if isinstance(value, float):
+        for suffix, unit in _UNIT_SUFFIXES:
+            if key.endswith(suffix):
+                return f'{key[:-len(suffix)].replace("_", " ")} {value:.4g} {unit}'
+        return f'{words} {value:.4g}'
+    if isinstance(value, (dict, list)):
+        return f'{words}: {len(value)} entries'
+    return f'{words} {value}'
+
+
+def summary_line(name: str, summary: dict) -> str:
+    """One readable line of a node's summary: ``quad_sim: 1500 ticks, 0 missed deadlines, ...``."""
+    summary = dict(summary)
+    if 'published' in summary and 'total' in summary:     # the scenario player's
+        summary['published'] = f'{summary["published"]} of {summary.pop("total")}'
+    fields = [_field_text(k, v) for k, v in summary.items() if k not in _SUMMARY_SKIPPED]
+    return f'{name}: {", ".join(fields)}'
+
+
+def _count(n: int, word: str, plural: Optional[str] = None) -> str:
+    return f'{n} {word if n == 1 else plural or word + "s"}'
+
+
+def _sim_ticks(n: int, schedule) -> str:
+    return f'{_count(n, "tick")} ({n * schedule.tick_period_s:.3f} s of sim time)'
+
+
+#: Summary counters that say a flight did not go as planned, each with the
+#: sentence of its warning, from (count, the node's summary, the schedule); a
+#: sentence of None says nothing (said by another counter's warning). A node
+#: without a counter has nothing to warn about.
+SAFETY_COUNTERS = {
+    'failsafe_activations': lambda n, s, schedule: (
+        f'the land failsafe took over {_count(n, "time")} (no valid wrench command in time) '
+        f'and flew the level descent for {_sim_ticks(int(s.get("failsafe_ticks", 0)), schedule)}'),
+    'failsafe_ticks': lambda n, s, schedule: None if s.get('failsafe_activations') else (
+        f'the land failsafe flew the level descent for {_sim_ticks(n, schedule)}'),
+    'saturated_ticks': lambda n, s, schedule: (
+        f'the rotors saturated on {_sim_ticks(n, schedule)}: the commanded wrench was more '
+        'than the four rotors can produce at once, and the mixer cut it down'),
+    'rejected_messages': lambda n, s, schedule: (
+        f'refused {_count(n, "invalid message")} and flew on with the last valid values'),
+    'core_faults': lambda n, s, schedule: (
+        f'its control core computed a non-finite value {_count(n, "time")} and held its last '
+        'good output'),
+    'missed_deadlines': lambda n, s, schedule: (
+        f'missed {_count(n, "deadline")}: an input it waits for did not come within '
+        f'{schedule.deadline_timeout_s:g} s of wall time, and it went on with the last one'),
+    'restarts': lambda n, s, schedule: (
+        f'was restarted {_count(n, "time")} after it died or stopped answering (its counters '
+        'are those since its last restart)'),
+    'geofence_breaches': lambda n, s, schedule: (
+        f'the vehicle left the flight box {_count(n, "time")}, and the geofence abandoned the '
+        'mission and held inside the box'),
+    'time_mode_refusals': lambda n, s, schedule: (
+        f'refused to command {_count(n, "time")} because its time mode differs from the '
+        "simulator's (lockstep or realtime)"),
+}
+
+
+def safety_warnings(summary: dict[str, dict], schedule, log_dir: Optional[Path] = None
+                    ) -> list[str]:
+    """``WARNING:`` sentences for every non-zero :data:`SAFETY_COUNTERS` counter of every node."""
+    lines = []
     for name, s in summary.items():
-        missed += int(s.get('missed_deadlines', 0))
-        fields = ', '.join(f'{k} {v}' for k, v in s.items() if k not in ('node', 'mode'))
-        stream.write(f'  {name}: {fields}\n')
-    return missed
+        for counter, sentence in SAFETY_COUNTERS.items():
+            n = s.get(counter)
+            if isinstance(n, bool) or not isinstance(n, (int, float)) or n <= 0:
+                continue
+            text = sentence(int(n), s, schedule)
+            if text:
+                where = f'; see {log_dir / name}.log' if log_dir is not None else ''
+                lines.append(f'WARNING: {name}: {text}{where}')
+    return lines
 
 
-def run(args: argparse.Namespace, stream=sys.stdout) -> int:
-    """The command: validate, fly one or two controller sets, report."""
+#: The pass criteria in words (a criterion not listed shows its key).
+_CRITERION_LABELS = {
+    'final_position_error_m': 'final position error',
+    'max_altitude_deviation_after_mass_change_m': 'altitude deviation after mass change',
+    'mass_estimate_error_ratio': 'mass estimate error',
+    'path_rms_error_m': 'path RMS error',
+    'max_missed_deadlines': 'missed deadlines',
+}
+
+
+def _criterion_quantity(name: str, value: Optional[float]) -> str:
+    """A criterion's value or bound with its unit (a ratio as %)."""
+    if value is None:
+        return 'n/a'
+    if name.endswith('_ratio'):
+        return f'{100.0 * value:.4g} %'
+    if name.endswith('_m'):
+        return f'{value:.4g} m'
+    if name == 'max_missed_deadlines':
+        return f'{value:.0f}'
+    return f'{value:.4g}'
+
+
+def verdict_lines(report: dict) -> list[str]:
+    """A report's pass criteria (value, bound, PASS/FAIL/N/A) and verdict, from ``report_bag``."""
+    criteria = report.get('criteria') or []
+    if not criteria:
+        lines = [f'pass criteria: none (scenario {report.get("scenario")} has none)']
+    else:
+        rows = [(_CRITERION_LABELS.get(c['name'], c['name']),
+                 _criterion_quantity(c['name'], c['value']),
+                 '<= ' + _criterion_quantity(c['name'], c['threshold']),
+                 c['status'].upper(), c['detail']) for c in criteria]
+        widths = [max(len(row[i]) for row in rows) for i in range(4)]
+        lines = [f'pass criteria of {report.get("scenario")}:']
+        lines += [f'  {label:<{widths[0]}}  {value:>{widths[1]}} {bound:<{widths[2]}}  '
+                  f'{status:<{widths[3]}}  {detail}'
+                  for label, value, bound, status, detail in rows]
+    applicable = [c for c in criteria if c['status'] != NOT_APPLICABLE]
+    failed = [_CRITERION_LABELS.get(c['name'], c['name']) for c in applicable
+              if c['status'] == FAIL]
+    not_applicable = len(criteria) - len(applicable)
+    extra = f', {not_applicable} not applicable' if not_applicable else ''
+    if report.get('verdict') == FAIL:
+        lines.append(f'verdict: FAIL ({len(failed)} of {len(applicable)} criteria failed: '
+                     f'{", ".join(failed)}{extra})')
+    elif report.get('verdict') == PASS:
+        lines.append(f'verdict: PASS ({len(applicable)} of {len(applicable)} criteria '
+                     f'passed{extra})')
+    else:
+        lines.append('verdict: N/A (no pass criterion applies to this run)')
+    return lines
+
+
+def conclude(scenario: Scenario, summary: dict[str, dict], out_dir: Path, no_report: bool,
+             stream) -> Optional[dict]:
+    """After a flight: its summary lines, warnings, report and verdict; return the report.
+
+    None with ``no_report`` (no report, so no verdict). The node summaries go
+    into ``report.json`` too (``node_summaries``).
+    """
+    for name, s in summary.items():
+        stream.write(f'  {summary_line(name, s)}\n')
+    missed = sum(int(s.get('missed_deadlines', 0)) for s in summary.values())
+    stream.write(f'  missed deadlines: {missed}; bag: {out_dir / "bag"}\n')
+    for line in safety_warnings(summary, load_schedule(), out_dir / 'logs'):
+        stream.write(f'  {line}\n')
+    if no_report:
+        stream.write('  verdict: none (--no-report: no report, so the pass criteria were not '
+                     'checked)\n')
+        stream.flush()
+        return None
+    from quad_sim.report import report_bag
+    report = report_bag(out_dir / 'bag', out_dir, scenario=scenario, missed_deadlines=missed)
+    report['node_summaries'] = summary
+    (out_dir / 'report.json').write_text(json.dumps(report, indent=2, allow_nan=False) + '\n',
+                                         encoding='utf-8')
+    for line in verdict_lines(report):
+        stream.write(f'  {line}\n')
+    stream.write(f'  report: {out_dir / "report.json"}, figures in {out_dir / "figures"}\n')
+    stream.flush()
+    return report
+
+
+def _compare(reports: dict[str, dict], out_root: Path, stream) -> None:
+    from quad_sim.report import compare_reports, load_run, write_figures
+    table = compare_reports(list(reports.values()), list(reports))
+    comparison = out_root / 'comparison'
+    comparison.mkdir(parents=True, exist_ok=True)
+    (comparison / 'table.md').write_text(table + '\n')
+    # Both runs overlaid in each figure, from the two bags.
+    write_figures([load_run(out_root / s / 'bag', label=s) for s in reports],
+                  comparison / 'figures')
+    stream.write(f'\n{table}\n\ncomparison: {comparison}/table.md and figures/\n')
+
+
+def exit_status(reports: dict[str, Optional[dict]], fail_on_criteria: bool, stream) -> int:
+    """0, or :data:`EXIT_FAILED_CRITERIA` if a flown run failed its criteria (and that counts)."""
+    failed = [name for name, report in reports.items()
+              if report is not None and report['verdict'] == FAIL]
+    if not failed:
+        return 0
+    runs = ' and '.join(failed)
+    if not fail_on_criteria:
+        stream.write(f'note: {runs} failed the pass criteria; exit status 0 '
+                     '(--no-fail-on-criteria)\n')
+        return 0
+    print(f'run_scenario: {runs} completed but failed the pass criteria (exit status '
+          f'{EXIT_FAILED_CRITERIA}; --no-fail-on-criteria exits 0)', file=sys.stderr)
+    return EXIT_FAILED_CRITERIA
+
+
+def validate(args: argparse.Namespace) -> tuple[Scenario, list[str], dict]:
+    """Everything a run needs, checked before any node starts: (scenario, sets, parameters).
+
+    ``parameters``: set -> its :class:`ControllerParameters`. Raises ConfigError.
+    """
     vehicle = load_vehicle()
     schedule = load_schedule()
     if 0 < args.silence_timeout <= schedule.deadline_timeout_s:
@@ -647,54 +1195,77 @@ def run(args: argparse.Namespace, stream=sys.stdout) -> int:
         raise ConfigError('--silence-timeout', '', f'{args.silence_timeout:g} s must exceed '
                           f'schedule.deadline_timeout_s ({schedule.deadline_timeout_s:g} s) '
                           'or be 0 (off)')
-    supervision = Supervision(args.restart_on_failure, args.silence_timeout)
     scenario = load_scenario(args.scenario, vehicle)
     sets = list(CONTROLLER_SETS) if args.compare else [args.controller or scenario.controller]
-    for controller_set in sets:
-        validate_controller_set(controller_set, scenario, args.estimator)
-    duration_s = args.duration if args.duration else scenario.duration_s
+    watched = args.silence_timeout > 0
+    parameters = {s: controller_parameters(
+        s, scenario, args.estimator, args.params_files,
+        command_line_parameters(scenario, s, args.mode, args.estimator, watched,
+                                args.rt_priority)) for s in sets}
+    return scenario, sets, parameters
+
+
+def run(args: argparse.Namespace, stream=sys.stdout) -> int:
+    """The command: validate, fly one or two controller sets, report; return the exit status."""
+    scenario, sets, parameters = validate(args)
+    supervision = Supervision(args.restart_on_failure, args.silence_timeout)
+    if getattr(args, 'live', False):
+        duration_s = args.duration or 0.0       # 0: until Ctrl-C
+    else:
+        duration_s = args.duration if args.duration else scenario.duration_s
     out_root = Path(args.out) if args.out else Path('runs') / scenario.name
-    reports = {}
+    reports: dict[str, Optional[dict]] = {}
     for controller_set in sets:
         out_dir = out_root / controller_set if args.compare else out_root
         summary = fly(scenario, controller_set, args.mode, duration_s, out_dir,
-                      args.estimator, stream, supervision, args.rt_priority)
-        missed = _print_summary(summary, stream)
-        stream.write(f'  missed deadlines: {missed}; bag: {out_dir / "bag"}\n')
-        if not args.no_report:
-            from quad_sim.report import report_bag
-            reports[controller_set] = report_bag(out_dir / 'bag', out_dir, scenario=scenario,
-                                                 missed_deadlines=missed)
-    if len(reports) == 2:
-        from quad_sim.report import compare_reports, load_run, write_figures
-        table = compare_reports(list(reports.values()), list(reports))
-        comparison = out_root / 'comparison'
-        comparison.mkdir(parents=True, exist_ok=True)
-        (comparison / 'table.md').write_text(table + '\n')
-        # Both runs overlaid in each figure, from the two bags.
-        write_figures([load_run(out_root / s / 'bag', label=s) for s in reports],
-                      comparison / 'figures')
-        stream.write(f'\n{table}\n\ncomparison: {comparison}/table.md and figures/\n')
-    return 0
+                      args.estimator, stream, supervision, args.rt_priority,
+                      parameters[controller_set], live=getattr(args, 'live', False))
+        reports[controller_set] = conclude(scenario, summary, out_dir, args.no_report, stream)
+    if args.compare and not args.no_report:
+        _compare(reports, out_root, stream)
+    return exit_status(reports, args.fail_on_criteria, stream)
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
 
 
 def main(argv: Optional[list[str]] = None) -> int:
     """Entry point of ``run_scenario``."""
     parser = argparse.ArgumentParser(
         prog='run_scenario', description='Fly one of the paper\'s scenarios with all nodes '
-        'as separate processes, record it to a bag and report from the bag.')
-    parser.add_argument('scenario', help='scenario name (config/scenarios/<name>.yaml) or path')
+        'as separate processes, record it to a bag and report from the bag.',
+        epilog='exit status:\n' + '\n'.join(f'  {code:<4} {meaning}'
+                                             for code, meaning in EXIT_CODES.items()),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('scenario', nargs='?',
+                        help='scenario name (config/scenarios/<name>.yaml) or path '
+                        f'(with --live: default {LIVE_SCENARIO!r})')
     parser.add_argument('--controller', choices=CONTROLLER_SETS,
                         help='controller set (default: the scenario\'s)')
     parser.add_argument('--compare', action='store_true',
                         help='fly fo_ib and pid one after the other and print both side by side')
-    parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    parser.add_argument('--mode', choices=('lockstep', 'realtime'),
+                        help='time mode of every node (default lockstep; realtime with --live)')
+    parser.add_argument('--live', action='store_true',
+                        help='a live session: realtime, until Ctrl-C (or --duration), the '
+                        'scenario\'s program first, then commands from quad_cmd in another '
+                        'terminal; the bag, report and summaries are written at the end')
     parser.add_argument('--duration', type=float, help='simulated seconds (default: the '
                         'scenario\'s)')
     parser.add_argument('--out', help='output directory (default: runs/<scenario>)')
     parser.add_argument('--estimator', choices=ESTIMATORS, default='lyapunov',
                         help='mass estimator of the fo_ib set')
-    parser.add_argument('--no-report', action='store_true', help='skip report and figures')
+    parser.add_argument('--no-report', action='store_true',
+                        help='skip report, figures and the pass criteria (no verdict)')
+    parser.add_argument('--no-fail-on-criteria', dest='fail_on_criteria', action='store_false',
+                        help='exit 0 when a run completed but failed its pass criteria '
+                        f'(default: exit {EXIT_FAILED_CRITERIA})')
+    parser.add_argument('--params-file', action='append', default=[], dest='params_files',
+                        metavar='FILE', help='a ROS 2 parameter file for the controller nodes '
+                        '(e.g. tune_gains\' attitude_gains_fopid.yaml), merged over the set\'s '
+                        'config/<set>.yaml and validated like it; repeatable, a later file '
+                        'wins; what was flown is written to DIR/params.yaml')
     parser.add_argument('--restart-on-failure', action='store_true',
                         help='restart a controller or the estimator that died or stopped '
                         f'answering (at most {MAX_RESTARTS} times each) and fly on')
@@ -707,6 +1278,17 @@ def main(argv: Optional[list[str]] = None) -> int:
                         metavar='S', help='wall seconds without output after which a node '
                         f'counts as dead (default {SILENCE_TIMEOUT_S:g}; 0 = no check)')
     args = parser.parse_args(argv)
+    if args.live:
+        if args.mode == 'lockstep':
+            parser.error('--live flies in realtime (commands come from a terminal, on the wall '
+                         'clock); drop --mode lockstep')
+        if args.compare:
+            parser.error('--live flies one controller set; drop --compare')
+        args.mode = 'realtime'
+        args.scenario = args.scenario or LIVE_SCENARIO
+    elif args.scenario is None:
+        parser.error('the scenario is required (or --live)')
+    args.mode = args.mode or 'lockstep'
     if args.duration is not None and args.duration <= 0:
         parser.error('--duration must be > 0')
     if args.silence_timeout < 0:
@@ -716,8 +1298,18 @@ def main(argv: Optional[list[str]] = None) -> int:
     if args.rt_priority and args.mode != 'realtime':
         parser.error('--rt-priority applies to --mode realtime only (lockstep waits for '
                      'messages, not for the clock)')
+    if args.params_files and args.compare:
+        # A gains file is for one controller (it sets `controller:` and that
+        # controller's gains): over the other set it would fly something else.
+        parser.error('--params-file cannot be used with --compare: the two sets fly different '
+                     'controllers, and one file would make the second set fly the first one\'s '
+                     'controller or leave it unchanged; fly each set with --controller SET '
+                     '--params-file FILE --out DIR and compare the bags with bag_report')
+    # SIGTERM (a process manager, `kill`) ends a run like Ctrl-C: nodes stopped,
+    # the bag closed; a live session also writes its report.
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
-        return run(args)
+        return run(args, sys.stdout)     # the stdout of now, not of import time
     except ConfigError as exc:
         print(f'run_scenario: configuration error: {exc}', file=sys.stderr)
         return 2

@@ -346,9 +346,41 @@ def _path(p: _Reader) -> TrajectorySetpoint:
                               p.number('z_start_m', minimum=0.0), p.number('z_end_m', minimum=0.0),
                               p.number('turns', minimum=0.0), p.number('duration_s', minimum=0.1),
                               p.number('sample_s', 0.1, minimum=0.01))
+    elif kind == 'points':
+        p.check_keys({'type', 't_s', 'points'})
+        points = tuple(_point(item) for item in p.items('points'))
+        if not points:
+            raise ConfigError(p.source, p.key('points'), 'needs at least one point')
     else:
-        raise ConfigError(p.source, p.key('type'), f'is {kind!r}; must be rectangle or helix')
-    return TrajectorySetpoint(p.number('t_s', minimum=0.0), points)
+        raise ConfigError(p.source, p.key('type'),
+                          f'is {kind!r}; must be rectangle, helix or points')
+    return TrajectorySetpoint(p.number('t_s', 0.0, minimum=0.0), points)
+
+
+def _point(item: _Reader) -> TrajectoryPoint:
+    """One explicit trajectory point; velocity and acceleration default to zero."""
+    item.check_keys({'t_s', 'position_m', 'yaw_rad', 'velocity_m_s', 'acceleration_m_s2'})
+    zero = (0.0, 0.0, 0.0)
+    return TrajectoryPoint(item.number('t_s', minimum=0.0), item.vector('position_m'),
+                           item.vector('velocity_m_s') if item.has('velocity_m_s') else zero,
+                           item.vector('acceleration_m_s2') if item.has('acceleration_m_s2')
+                           else zero, item.number('yaw_rad', 0.0))
+
+
+def load_path(path: Path) -> TrajectorySetpoint:
+    """A trajectory from a YAML file holding one ``path:`` mapping, as in a scenario.
+
+    ``type`` is ``rectangle``, ``helix`` or ``points`` (a list of
+    ``{t_s, position_m, yaw_rad, velocity_m_s, acceleration_m_s2}``, the last
+    three optional); ``t_s`` (default 0) is when it starts, from now.
+    Raises :class:`ConfigError` naming file and key.
+    """
+    source = str(path)
+    if not Path(path).is_file():
+        raise ConfigError(source, '', 'no such file')
+    top = _Reader(source, load_yaml_file(Path(path)), '')
+    top.check_keys({'path'})
+    return _path(top.child('path'))
 
 
 def _numbers(source: str, key: str, value: Any, length: int,
