@@ -3,7 +3,7 @@
 Usage::
 
     bag_replay BAG [-r RATE] [-l] [--topics TOPIC [TOPIC ...]] [--start-offset S]
-               [--clock [HZ]] [-d S] [--wait-for-subscribers] [--recover]
+               [--clock [HZ]] [-d S] [--wait-for-subscribers] [--recover] [-q]
                [--ros-args ...]
 
 ``BAG`` is a rosbag2 MCAP bag directory (with or without ``metadata.yaml``)
@@ -37,12 +37,20 @@ Clock
     Without ``--clock`` a recorded ``/clock`` is replayed like any other
     topic (a recorded lockstep run thus drives ``use_sim_time`` nodes).
 
+Progress
+    While playing, stdout shows the bag time played, the rate achieved (bag
+    seconds per wall second) and the ETA of the pass (:class:`Progress`): a
+    bar redrawn in place on a terminal, otherwise one line per second
+    (``PROGRESS_PERIOD_S``). ``--quiet`` leaves them out.
+
 Exit status: 0 at the end of the bag (after reliable subscribers acknowledged
 everything, at most ``ACK_TIMEOUT_S``) or on SIGINT/SIGTERM; 1 if the bag is
 missing, damaged (a truncated file is refused unless ``--recover``), or
 holds a type that is not installed; 2 on a usage error. At the end one line
-``bag_replay: published N messages in T s: /topic n, ...`` is printed and a
-``QUAD_SUMMARY`` line with the same counts as JSON.
+``bag_replay: published N messages, B s of bag in T s: /topic n, ...`` is
+printed (B: bag time played, all passes; T: wall time, delays included) and,
+when stdout is not a terminal, a ``QUAD_SUMMARY`` line with the same counts
+as JSON.
 """
 
 from __future__ import annotations
@@ -94,6 +102,11 @@ READ_AHEAD_MESSAGES = 10000
 #: GIL switch interval while playing, s: bounds how long the reader thread can
 #: hold the interpreter when a message is due (Python's default is 5 ms).
 _SWITCH_INTERVAL_S = 0.0005
+#: Wall time between progress lines when stdout is not a terminal, s.
+PROGRESS_PERIOD_S = 1.0
+#: Wall time between redraws of the progress bar on a terminal, s.
+_BAR_PERIOD_S = 0.2
+_BAR_WIDTH = 24
 
 
 class ReplayError(ValueError):
@@ -269,6 +282,81 @@ class ReadAhead:
         self._closed.set()
 
 
+def _clock_text(seconds: float) -> str:
+    """``m:ss`` (``h:mm:ss`` from an hour) of a non-negative duration in s."""
+    minutes, secs = divmod(int(round(seconds)), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f'{hours}:{minutes:02d}:{secs:02d}' if hours else f'{minutes}:{secs:02d}'
+
+
+class Progress:
+    """Playback progress on a stream: a bar redrawn in place on a terminal, else a line per period.
+
+    Bag time is the log time of the last message published, from the first
+    one of the pass; the rate is bag seconds per wall second since the pass
+    started (1.00x at ``--rate 1`` if playback keeps up); the ETA is when the
+    pass's last message is due (the schedule is absolute, so a late player
+    catches up).
+
+    Parameters
+    ----------
+    stream : text stream
+        Where to write (stdout).
+    end_ns : int or None
+        Log time of the bag's last message, ns.
+    tty : bool
+        Redraw a bar in place (``\r``) every ``_BAR_PERIOD_S`` instead of a
+        line every ``PROGRESS_PERIOD_S``.
+    """
+
+    def __init__(self, stream, end_ns: Optional[int], tty: bool):
+        self.stream = stream
+        self.end_ns = end_ns
+        self.tty = tty
+        self.period_s = _BAR_PERIOD_S if tty else PROGRESS_PERIOD_S
+        self.next_s = float('inf')          # no output before a pass starts
+        self._schedule: Optional[Schedule] = None
+        self._drawn = False
+
+    def start(self, schedule: Schedule) -> None:
+        """A pass starts on ``schedule``."""
+        self._schedule = schedule
+        self.next_s = schedule.start_wall_s + self.period_s
+
+    def update(self, now_s: float, last_log_ns: int, messages: int, passes: int) -> None:
+        """Write the progress at steady time ``now_s`` (call when ``now_s >= next_s``)."""
+        schedule = self._schedule
+        self.next_s = now_s + self.period_s
+        played_s = (last_log_ns - schedule.first_log_ns) * 1e-9
+        total_s = max(played_s, ((self.end_ns or last_log_ns) - schedule.first_log_ns) * 1e-9)
+        wall_s = now_s - schedule.start_wall_s
+        rate = played_s / wall_s if wall_s > 0 else 0.0
+        eta_s = max(0.0, schedule.wall_time_s(schedule.first_log_ns + round(total_s * 1e9))
+                    - now_s)
+        looping = f', pass {passes}' if passes > 1 else ''
+        if self.tty:
+            done = int(_BAR_WIDTH * played_s / total_s) if total_s > 0 else _BAR_WIDTH
+            bar = '#' * done + '-' * (_BAR_WIDTH - done)
+            # \x1b[K clears what a longer previous line left.
+            self.stream.write(f'\r[{bar}] {played_s:.1f}/{total_s:.1f} s  {rate:.2f}x  '
+                              f'{messages} msgs  ETA {_clock_text(eta_s)}{looping}\x1b[K')
+            self._drawn = True
+        else:
+            percent = 100.0 * played_s / total_s if total_s > 0 else 100.0
+            self.stream.write(f'bag_replay: {played_s:.1f} / {total_s:.1f} s of bag '
+                              f'({percent:.0f} %), {rate:.2f}x real time, {messages} messages, '
+                              f'ETA {_clock_text(eta_s)}{looping}\n')
+        self.stream.flush()
+
+    def finish(self) -> None:
+        """End the bar's line, so that what follows starts on a line of its own."""
+        if self._drawn:
+            self.stream.write('\n')
+            self.stream.flush()
+            self._drawn = False
+        self.next_s = float('inf')
+
+
 # -- the node -----------------------------------------------------------------
 
 class BagPlayerNode(Node):
@@ -296,6 +384,7 @@ class BagPlayerNode(Node):
         self.passes = 0
         self.max_late_s = 0.0
         self.elapsed_s = 0.0
+        self.bag_s = 0.0                  # bag time played, all passes
         self.acknowledged = True
 
     def publish_clock(self, time_ns: int) -> None:
@@ -326,16 +415,21 @@ class BagPlayerNode(Node):
             'node': self.get_name(), 'messages': sum(self.counts.values()),
             'topics': dict(self.counts), 'clock_messages': self.clock_count,
             'passes': self.passes, 'elapsed_s': round(self.elapsed_s, 3),
+            'bag_s': round(self.bag_s, 3),
             'max_late_ms': round(self.max_late_s * 1e3, 3),
             'acknowledged': self.acknowledged,
         }
 
     def summary_line(self) -> str:
-        """``bag_replay: published N messages in T s: /topic n, ...``."""
+        """``bag_replay: published N messages, B s of bag in T s: /topic n, ...``.
+
+        Printed at exit by :func:`~quad_common.node_base.run_node`.
+        """
         counts = ', '.join(f'{name} {n}' for name, n in self.counts.items())
         clock = f'; /clock (generated) {self.clock_count}' if self.clock_publisher else ''
-        return (f'bag_replay: published {sum(self.counts.values())} messages in '
-                f'{self.elapsed_s:.2f} s: {counts or "none"}{clock}')
+        return (f'bag_replay: published {sum(self.counts.values())} messages, '
+                f'{self.bag_s:.2f} s of bag in {self.elapsed_s:.2f} s: '
+                f'{counts or "none"}{clock}')
 
 
 class Player:
@@ -361,6 +455,9 @@ class Player:
         self.clock_period_s = 1.0 / args.clock if args.clock is not None else None
         self._next_clock_s = 0.0
         self._schedule: Optional[Schedule] = None
+        self._last_log_ns = 0
+        self.progress = None if args.quiet else Progress(sys.stdout, bag.end_ns,
+                                                         sys.stdout.isatty())
 
     def run(self) -> int:
         """Play (each pass after ``--delay``) until the end, or forever with ``--loop``."""
@@ -412,20 +509,32 @@ class Player:
                 self.node.max_late_s = max(self.node.max_late_s, time.monotonic() - due_s)
                 publishers[message.topic].publish(message.data)
                 self.node.counts[message.topic] += 1
+                self._last_log_ns = message.log_time_ns
         finally:
             messages.close()
+            if self.progress is not None:
+                self.progress.finish()      # nothing more until the next pass starts
+            if self._schedule is not None:
+                self.node.bag_s += (self._last_log_ns - self._schedule.first_log_ns) * 1e-9
         return self._schedule is not None and not self.stop
 
     def _start_schedule(self, first_log_ns: int) -> None:
         now = time.monotonic()
         self._schedule = Schedule(first_log_ns, now, self.args.rate)
+        self._last_log_ns = first_log_ns
+        if self.progress is not None:
+            self.progress.start(self._schedule)
         if self.clock_period_s is not None:
             self._next_clock_s = now  # /clock starts with the first message's time
 
     def _sleep_until(self, target_s: float) -> bool:
         """Sleep until steady time `target_s`, publishing ``/clock`` when due; False if stopped."""
+        progress = self.progress
         while not self.stop:
             now = time.monotonic()
+            if progress is not None and now >= progress.next_s:
+                progress.update(now, self._last_log_ns, sum(self.node.counts.values()),
+                                self.node.passes)
             wake_s = target_s
             if self.clock_period_s is not None and self._schedule is not None:
                 if now >= self._next_clock_s:
@@ -479,6 +588,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--recover', action='store_true',
                         help='play a truncated/damaged bag (e.g. a killed recorder) up to '
                              'its last intact chunk')
+    parser.add_argument('-q', '--quiet', action='store_true',
+                        help='no progress while playing (the final line is printed)')
     return parser
 
 
@@ -505,8 +616,6 @@ def main(args: Optional[list[str]] = None) -> int:
         except BagCorruptError as err:  # damage found only when a chunk is read
             print(f'bag_replay: error: {err}', file=sys.stderr, flush=True)
             return 1
-        finally:
-            print(node.summary_line(), flush=True)
 
     return run_node(lambda: BagPlayerNode(topics, cli.clock), argv, spin=spin)
 

@@ -2,15 +2,18 @@
 
 Usage::
 
-    bag_report BAG [BAG2] [--out DIR] [--scenario NAME] [--no-figures] [--check]
+    bag_report BAG [BAG2] [--out DIR] [--force] [--scenario NAME] [--no-figures] [--check]
 
 One bag writes ``DIR/report.json`` and ``DIR/figures/*.png`` and prints a
 summary. Two bags (e.g. the ``fo_ib`` and ``pid`` runs of one scenario)
 write ``DIR/report_<label>.json`` for each, ``DIR/comparison.json`` and
 figures overlaying both runs, and print a side-by-side table (a Markdown
-pipe table, readable in a terminal). ``DIR`` defaults to the bag's parent
-directory (the orchestrator's ``runs/<name>/bag`` layout puts the report
-beside the bag), for two bags to ``comparison/`` in the bags' common parent.
+pipe table, readable in a terminal). ``DIR`` defaults to a directory of its
+own beside the bag, ``<bag>_report`` (``runs/cm/bag`` -> ``runs/cm/bag_report``:
+never over the ``runs/cm/report.json`` of ``run_scenario``, which also knows
+the node summaries), for two bags to ``bag_report_comparison/`` in the
+directory holding both. An existing ``report.json`` (``report_<label>.json``,
+``comparison.json``) is never overwritten without ``--force``.
 
 Labels come from the bag's ``custom_data['controller']``, else from the bag
 directory name (its parent's when it is called ``bag``). Pass criteria come
@@ -39,7 +42,8 @@ the definitions of every metric.
 Exit status: 0 when the report was produced (pass/fail is in the output;
 with ``--check`` a failed criterion exits 1), 1 if a bag is missing, damaged
 or holds no odometry, or the scenario cannot be loaded (one line on
-stderr), 2 on a usage error.
+stderr), 2 on a usage error or when a report would be overwritten without
+``--force`` (one line naming the file).
 
 Time base: message header stamps (sim time, s). A realtime run's stamps
 are wall-clock epoch times; they are shifted to start at the first
@@ -995,12 +999,36 @@ def _file_label(label: str) -> str:
     return re.sub(r'[^A-Za-z0-9_.-]+', '_', label).strip('_') or 'run'
 
 
+def _bag_dir(bag: Path) -> Path:
+    """The bag a BAG argument names: a file inside a rosbag2 directory is that directory."""
+    bag = bag.resolve()
+    if bag.is_file() and (bag.parent / 'metadata.yaml').is_file():
+        return bag.parent
+    return bag
+
+
 def _default_out(bags: Sequence[Path]) -> Path:
-    parents = [(b.parent.parent if b.name == 'metadata.yaml' else b.parent).resolve()
-               for b in bags]
-    if len(bags) == 1:
-        return parents[0]
-    return Path(os.path.commonpath(parents)) / 'comparison'
+    """``<bag>_report`` beside one bag; ``bag_report_comparison`` where several bags are.
+
+    A directory of its own: ``run_scenario`` writes ``report.json`` (with the
+    node summaries a bag does not hold) and ``comparison/`` beside its bags.
+    """
+    dirs = [_bag_dir(b) for b in bags]
+    if len(dirs) == 1:
+        name = dirs[0].name if dirs[0].is_dir() else dirs[0].stem
+        return dirs[0].parent / f'{name}_report'
+    return Path(os.path.commonpath([d.parent for d in dirs])) / 'bag_report_comparison'
+
+
+class ReportExists(Exception):
+    """A report file is in the way and ``--force`` was not given."""
+
+
+def _refuse_overwrite(paths: Sequence[Path], force: bool) -> None:
+    """Raise :class:`ReportExists` for the first of ``paths`` that exists, unless ``force``."""
+    for path in paths:
+        if not force and path.exists():
+            raise ReportExists(f'{path} exists; pass --force to overwrite it (or --out DIR)')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -1011,8 +1039,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('bags', nargs='+', metavar='BAG',
                         help='bag directory or .mcap file (one or two)')
     parser.add_argument('--out', type=Path, metavar='DIR',
-                        help="output directory (default: the bag's parent; for two bags "
-                        "'comparison' in their common parent)")
+                        help="output directory (default: <bag>_report beside the bag, e.g. "
+                        "runs/cm/bag -> runs/cm/bag_report; for two bags "
+                        "bag_report_comparison where both are)")
+    parser.add_argument('--force', action='store_true',
+                        help='overwrite an existing report.json (report_<label>.json, '
+                        'comparison.json) in DIR')
     parser.add_argument('--scenario', metavar='NAME',
                         help="scenario name or YAML path for the pass criteria (default: the "
                         "bag's custom_data 'scenario')")
@@ -1024,9 +1056,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _run(args: argparse.Namespace) -> int:
     bags = [Path(b) for b in args.bags]
+    out = args.out if args.out is not None else _default_out(bags)
+    # Refused before the (slow) analysis where the names are known already.
+    _refuse_overwrite([out / ('report.json' if len(bags) == 1 else 'comparison.json')],
+                      args.force)
     runs = [load_run(b) for b in bags]
     labels = _unique_labels(runs)
-    out = args.out if args.out is not None else _default_out(bags)
+    names = [f'report_{_file_label(label)}.json' for label in labels]
+    if len(runs) > 1:
+        _refuse_overwrite([out / name for name in names], args.force)
     analysed = [analyse(run, args.scenario) for run in runs]
     out.mkdir(parents=True, exist_ok=True)
     figures = [] if args.no_figures else write_figures(runs, out / 'figures',
@@ -1039,10 +1077,9 @@ def _run(args: argparse.Namespace) -> int:
     if len(runs) == 1:
         _write_json(out / 'report.json', reports[0])
         print(format_summary(reports[0]))
-        print(f'report: {out / "report.json"}' + (f'; {len(figures)} figures in '
-                                                    f'{out / "figures"}' if figures else ''))
+        print(f'{PROG}: wrote {out / "report.json"}' + (f' and {len(figures)} figures in '
+                                                          f'{out / "figures"}' if figures else ''))
     else:
-        names = [f'report_{_file_label(label)}.json' for label in labels]
         for report, name in zip(reports, names):
             _write_json(out / name, report)
         table = compare_reports(reports, labels)
@@ -1054,8 +1091,9 @@ def _run(args: argparse.Namespace) -> int:
             print(format_summary(report))
             print()
         print(table)
-        print(f'\nreports: {", ".join(str(out / n) for n in names)}; {out / "comparison.json"}'
-              + (f'; {len(figures)} figures in {out / "figures"}' if figures else ''))
+        print(f'\n{PROG}: wrote {", ".join(str(out / n) for n in names)}, '
+              f'{out / "comparison.json"}'
+              + (f' and {len(figures)} figures in {out / "figures"}' if figures else ''))
     failed = any(r['verdict'] == metrics.FAIL for r in reports)
     return 1 if args.check and failed else 0
 
@@ -1068,6 +1106,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         parser.error(f'at most two bags can be compared, got {len(args.bags)}')
     try:
         return _run(args)
+    except ReportExists as err:
+        print(f'{PROG}: {err}', file=sys.stderr)
+        return 2
     # OSError also covers a missing bag (BagNotFoundError) and an unwritable output directory.
     except (OSError, BagCorruptError, UnsupportedBagError, MessageDeserializationError,
             UnknownMessageTypeError, ReportError, MetricsInputError, ConfigError) as err:

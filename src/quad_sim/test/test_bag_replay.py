@@ -6,7 +6,9 @@ output can carry an alignment tail that never goes on the wire. The test
 subscribes with ``raw=True`` and compares the bytes it receives.
 """
 
+import io
 import json
+import re
 import shutil
 import statistics
 import time
@@ -28,7 +30,7 @@ from quad_common.isolation import RosTestHarness, start_node
 
 from quad_sim.bag.reader import open_bag
 from quad_sim.bag.writer import BagWriter, OfferedQos
-from quad_sim.replay import replay_qos
+from quad_sim.replay import Progress, Schedule, replay_qos
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 T = STORE.types
@@ -363,3 +365,56 @@ def test_damaged_bags_and_unknown_topics_are_refused(lease, source_bag, tmp_path
     player.stop()
     (line,) = player.log().strip().splitlines()
     assert "topics ['/no/such'] are not in the bag" in line
+
+
+# -- progress ------------------------------------------------------------------------
+
+PROGRESS_LINE = re.compile(r'bag_replay: (\d+\.\d) / 1\.0 s of bag \((\d+) %\), '
+                           r'(\d+\.\d\d)x real time, (\d+) messages, ETA \d+:\d\d$')
+
+
+def test_progress_lines_and_final_line_when_stdout_is_not_a_terminal(lease, source_bag,
+                                                                     tmp_path):
+    # 1 s of bag at rate 0.4: 2.5 s of wall time, so two or three lines at 1 s intervals.
+    player = replay(lease, tmp_path, source_bag, '--rate', 0.4, name='progress')
+    assert player.process.wait(60) == 0, player.log()
+    player.stop()
+    lines = player.log().splitlines()
+    progress = [PROGRESS_LINE.match(line) for line in lines if ' s of bag (' in line]
+    assert 2 <= len(progress) <= 3 and all(progress), lines
+    played = [float(m.group(1)) for m in progress]
+    counts = [int(m.group(4)) for m in progress]
+    assert played == sorted(played) and counts == sorted(counts) and counts[-1] < len(SOURCE)
+    assert 0.3 <= played[0] <= 0.5, played                  # 1 s of wall time at rate 0.4
+    assert all(0.3 <= float(m.group(3)) <= 0.45 for m in progress), lines
+    (final,) = [line for line in lines if line.startswith('bag_replay: published')]
+    match = re.match(r'bag_replay: published (\d+) messages, (\d+\.\d\d) s of bag in '
+                     r'(\d+\.\d\d) s: ', final)
+    assert match, final
+    assert int(match.group(1)) == len(SOURCE) == summary_of(player.log())['messages']
+    assert float(match.group(2)) == DURATION_NS * 1e-9
+    assert 2.4 <= float(match.group(3)) < 10.0, final
+    assert lines.index(final) > lines.index(progress[-1].string)
+
+    quiet = replay(lease, tmp_path, source_bag, '--rate', 0.4, '--quiet', name='quiet')
+    assert quiet.process.wait(60) == 0, quiet.log()
+    quiet.stop()
+    assert ' s of bag (' not in quiet.log()
+    assert f'bag_replay: published {len(SOURCE)} messages, 1.00 s of bag in' in quiet.log()
+
+
+def test_progress_on_a_terminal_is_one_bar_redrawn_in_place():
+    out = io.StringIO()
+    progress = Progress(out, end_ns=T0_NS + DURATION_NS, tty=True)
+    assert progress.next_s == float('inf')                  # nothing before a pass starts
+    progress.start(Schedule(T0_NS, start_wall_s=100.0, rate=1.0))
+    assert progress.next_s == pytest.approx(100.2)           # redrawn every 0.2 s
+    progress.update(100.3, T0_NS + 300_000_000, 40, 1)
+    progress.update(100.6, T0_NS + 600_000_000, 80, 1)
+    progress.finish()
+    text = out.getvalue()
+    assert text.startswith('\r') and text.endswith('\n')
+    assert text.count('\r') == 2 and text.count('\n') == 1
+    first, second = text[1:-1].split('\r')
+    assert first == '[#######-----------------] 0.3/1.0 s  1.00x  40 msgs  ETA 0:01\x1b[K'
+    assert second == '[##############----------] 0.6/1.0 s  1.00x  80 msgs  ETA 0:00\x1b[K'

@@ -20,6 +20,7 @@ is exercised. Signals (t in s, sim time from 0; 500 Hz odometry):
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -353,7 +354,72 @@ def test_cli_exit_codes_and_check(bags, tmp_path, capsys):
     text = capsys.readouterr().out
     assert 'verdict: FAIL' in text and 'settling' in text
     assert (tmp_path / 'report.json').is_file()
-    assert main([str(bags['fo_ib']), '--out', str(tmp_path), '--no-figures', '--check']) == 1
+    assert main([str(bags['fo_ib']), '--out', str(tmp_path), '--no-figures', '--check',
+                 '--force']) == 1
+
+
+# -- where the CLI writes ----------------------------------------------------------------
+def _run_dir_copy(bags, key, run_dir):
+    """A copy of a fixture bag in ``run_dir/bag``, as ``run_scenario`` lays a run out."""
+    shutil.copytree(bags[key], run_dir / 'bag')
+    return run_dir / 'bag'
+
+
+def test_default_output_is_beside_the_bag_never_over_run_scenarios_report(bags, tmp_path,
+                                                                          capsys):
+    bag = _run_dir_copy(bags, 'fo_ib', tmp_path / 'cm')
+    scenario_report = tmp_path / 'cm' / 'report.json'   # run_scenario's, with node summaries
+    scenario_report.write_text('{"max_missed_deadlines": 0}\n')
+    assert main([str(bag), '--no-figures']) == 0
+    written = tmp_path / 'cm' / 'bag_report' / 'report.json'
+    assert json.loads(written.read_text())['verdict'] == 'fail'
+    assert f'bag_report: wrote {written}' in capsys.readouterr().out
+    assert scenario_report.read_text() == '{"max_missed_deadlines": 0}\n'
+    # A file inside the bag directory names the same bag: same default, so it is refused.
+    assert main([str(next(bag.glob('*.mcap'))), '--no-figures']) == 2
+    assert str(written) in capsys.readouterr().err
+
+
+def test_default_output_of_two_bags_is_a_comparison_directory_where_both_are(bags, tmp_path,
+                                                                             capsys):
+    fo_ib = _run_dir_copy(bags, 'fo_ib', tmp_path / 'spiral' / 'fo_ib')
+    pid = _run_dir_copy(bags, 'pid', tmp_path / 'spiral' / 'pid')
+    assert main([str(fo_ib), str(pid), '--no-figures']) == 0
+    out = tmp_path / 'spiral' / 'bag_report_comparison'
+    for name in ('report_fo_ib.json', 'report_pid.json', 'comparison.json'):
+        assert (out / name).is_file(), name
+    assert str(out / 'comparison.json') in capsys.readouterr().out
+    assert not (tmp_path / 'spiral' / 'comparison').exists()   # run_scenario's is left alone
+    assert main([str(fo_ib), str(pid), '--no-figures']) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert str(out / 'comparison.json') in line and '--force' in line
+
+
+def test_out_dir_is_honoured_and_an_existing_report_is_refused_unless_forced(bags, tmp_path,
+                                                                           capsys):
+    out = tmp_path / 'mine'
+    assert main([str(bags['pid']), '--out', str(out), '--no-figures']) == 0
+    assert (out / 'report.json').is_file()
+    assert not (bags['pid'].parent / 'bag_report').exists()
+    capsys.readouterr()
+    (out / 'report.json').write_text('{"an": "earlier report"}\n')
+    assert main([str(bags['pid']), '--out', str(out), '--no-figures']) == 2
+    captured = capsys.readouterr()
+    (line,) = captured.err.strip().splitlines()
+    assert line == (f'bag_report: {out / "report.json"} exists; pass --force to overwrite it '
+                    '(or --out DIR)')
+    assert captured.out == ''                               # refused before any analysis
+    assert (out / 'report.json').read_text() == '{"an": "earlier report"}\n'
+    assert main([str(bags['pid']), '--out', str(out), '--no-figures', '--force']) == 0
+    assert json.loads((out / 'report.json').read_text())['verdict'] == 'fail'
+    # Two bags: each report_<label>.json is protected too, not only comparison.json.
+    cmp_out = tmp_path / 'cmp'
+    cmp_out.mkdir()
+    (cmp_out / 'report_pid.json').write_text('{}')
+    assert main([str(bags['fo_ib']), str(bags['pid']), '--out', str(cmp_out),
+                 '--no-figures']) == 2
+    assert str(cmp_out / 'report_pid.json') in capsys.readouterr().err
+    assert not (cmp_out / 'comparison.json').exists()
 
 
 def test_realtime_epoch_stamps_are_shifted_to_start_at_zero(fo_ib_report, tmp_path):

@@ -46,6 +46,27 @@ def test_writes_every_output(tiny_run):
     assert 'FOPID vs PID' in (out / 'results.txt').read_text()
 
 
+def test_a_tiny_budget_says_plainly_that_it_is_worse_than_the_shipped_gains(tiny_run):
+    """40 evaluations cannot beat gains tuned with 4000: the output must say so."""
+    _, out = tiny_run
+    data = json.loads((out / 'results.json').read_text())
+    text = (out / 'results.txt').read_text()
+    for controller, file in (('fopid', 'fo_ib.yaml'), ('pid', 'pid.yaml')):
+        winner = data['winners'][controller]
+        shipped = data['summary'][controller]['current_config']['cost']
+        assert winner['batched']['cost'] > shipped
+        assert winner['better_than_shipped'] is False
+        assert f'{controller}: WORSE than the shipped {file} gains' in text
+        assert 'keep the shipped gains' in (out / f'attitude_gains_{controller}.yaml').read_text()
+
+
+def test_the_shipped_comparison_reads_both_ways():
+    assert cli.versus_shipped(1.0, 2.0, 'fo_ib.yaml').startswith(
+        'better than the shipped fo_ib.yaml gains: cost 1 vs 2 (50.0 % lower)')
+    assert 'WORSE than the shipped pid.yaml gains: cost 3 vs 1 (3 times higher)' in \
+        cli.versus_shipped(3.0, 1.0, 'pid.yaml')
+
+
 @pytest.mark.parametrize('controller', ('fopid', 'pid'))
 def test_parameter_file_round_trip(tiny_run, controller):
     _, out = tiny_run

@@ -269,6 +269,18 @@ def _finite(v: float) -> Optional[float]:
     return float(v) if math.isfinite(v) else None
 
 
+def versus_shipped(best_cost: float, shipped_cost: float, shipped_file: str) -> str:
+    """One plain sentence: is the best found better than the gains the project ships?"""
+    if best_cost < shipped_cost:
+        return (f'better than the shipped {shipped_file} gains: cost {best_cost:.4g} vs '
+                f'{shipped_cost:.4g} ({100 * (1 - best_cost / shipped_cost):.1f} % lower)')
+    ratio = best_cost / shipped_cost if shipped_cost > 0 else math.inf
+    return (f'WORSE than the shipped {shipped_file} gains: cost {best_cost:.4g} vs '
+            f'{shipped_cost:.4g} ({ratio:.3g} times higher); keep the shipped gains (a larger '
+            '--budget or more --runs may find better ones); the file is written to be '
+            'inspected, not flown')
+
+
 def write_report(out: Path, command: str, config: TuningConfig, jobs: list[Job],
                  results: dict[int, Result], objectives: dict[str, AttitudeObjective],
                  budget: int, digits: int, verify: bool, interrupted: bool) -> str:
@@ -329,8 +341,12 @@ def write_report(out: Path, command: str, config: TuningConfig, jobs: list[Job],
         batched = objective.evaluate(x).row(0)
         scalar = evaluate_scalar(objective, x).row(0) if verify else None
         values = _parameter_values(objective, x)
+        verdict = versus_shipped(batched['cost'],
+                                 data['summary'][controller]['current_config']['cost'],
+                                 objective.params_path.name)
         header = [
             f'attitude_controller_node parameters ({controller}): the best of tune_gains.',
+            verdict,
             f'Command: {command}',
             f'Winner: {job.algorithm}, seed {job.seed}, {result.evaluations} evaluations; '
             f'cost {batched["cost"]:.6g} rad s^2 (steps ITAE {batched["step_itae"]:.6g}, '
@@ -344,7 +360,9 @@ def write_report(out: Path, command: str, config: TuningConfig, jobs: list[Job],
         data['winners'][controller] = {
             'algorithm': job.algorithm, 'seed': job.seed, 'file': str(path),
             'search_cost': _finite(result.best_f), 'parameters': objective.space.parameters(x),
-            'batched': batched, 'scalar_plant': scalar}
+            'batched': batched, 'scalar_plant': scalar,
+            'better_than_shipped': batched['cost'] < data['summary'][controller][
+                'current_config']['cost'], 'versus_shipped': verdict}
         verified = (f'{scalar["cost"]:.6g} (rel. diff '
                     f'{abs(scalar["cost"] - batched["cost"]) / abs(batched["cost"]):.1e})'
                     if scalar is not None else 'not run')
@@ -356,6 +374,8 @@ def write_report(out: Path, command: str, config: TuningConfig, jobs: list[Job],
             'best gains (as written, rounded to the file), ITAE in rad s^2',
             ('controller', 'algorithm', 'seed', 'cost', 'steps_ITAE', 'moments_ITAE',
              'cost on the full plant (scalar)', 'file'), comparison))
+        for controller, winner in data['winners'].items():
+            lines.append(f'{controller}: {winner["versus_shipped"]}')
     if 'fopid' in winners and 'pid' in winners:
         f_step = data['winners']['fopid']['batched']['step_itae']
         p_step = data['winners']['pid']['batched']['step_itae']
