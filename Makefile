@@ -48,8 +48,9 @@ system-test: $(BUILD_STAMP)
 
 test: unit-test system-test
 
+# The pid baseline is expected to fail airdrop's criteria: shown, not a failure of `make run`.
 run: $(BUILD_STAMP)
-	scripts/ros2run quad_sim run_scenario airdrop --compare --out runs/airdrop
+	scripts/ros2run quad_sim run_scenario airdrop --compare --no-fail-on-criteria --out runs/airdrop
 
 # Benchmark-only dependencies (rotorpy, pinned with its hash) go to .bench-site/,
 # on the path of the benchmarks only: never into the runtime venv or its lock.
