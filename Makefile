@@ -35,9 +35,11 @@ $(BUILD_STAMP): $(STAMP) $(SOURCES) $(PACKAGES)
 
 build: $(BUILD_STAMP)
 
+# Sequential: the node tests include realtime ones (500 Hz and 100 Hz periods
+# measured), which miss their periods when two packages' tests share 2 cores.
 unit-test: $(BUILD_STAMP)
 	@echo "== colcon test (package unit and node tests)"
-	$(ENV) colcon --log-base log test --base-paths src --build-base build --install-base install \
+	$(ENV) colcon --log-base log test --executor sequential --base-paths src --build-base build --install-base install \
 	  --event-handlers console_direct- summary+ status- --return-code-on-test-failure \
 	  --pytest-args -q -p no:cacheprovider
 	$(ENV) colcon test-result --test-result-base build --verbose
