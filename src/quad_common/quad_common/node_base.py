@@ -159,7 +159,7 @@ class TickedNode(Node):
         declare_realtime_priority(self)
         self.ready_subscribers = parse_subscriber_counts(declare(
             self, 'start_barrier.subscribers', [''],
-            'lockstep: <topic>=<count> for outputs that must match that many subscriptions '
+            '<topic>=<count> for outputs that must match that many subscriptions '
             'before this node reports ready on ~/ready'), 'start_barrier.subscribers')
         self.vehicle = load_vehicle(f'{config_dir}/vehicle.yaml' if config_dir else None)
         self.schedule = load_schedule(f'{config_dir}/schedule.yaml' if config_dir else None)
@@ -206,11 +206,13 @@ class TickedNode(Node):
         self._newest_valid_ns = [-1] * len(rules)
         self.every_ticks = every_ticks
         self.create_timer(1.0, self.publisher_watch.check, clock=STEADY_CLOCK)
+        # Both modes: a realtime simulator may wait for the flag too (its
+        # start_barrier.realtime), so that its clock starts after every node's.
+        self._pub_ready = self.create_publisher(Bool, READY_TOPIC, LATCHED_QOS)
+        self._ready_timer = self.create_timer(0.05, self._check_ready, clock=STEADY_CLOCK)
         if self.lockstep:
             # Deadlines are wall-clock: a steady timer, not a sim-time one.
             self.create_timer(0.05, self._check_deadlines, clock=STEADY_CLOCK)
-            self._pub_ready = self.create_publisher(Bool, READY_TOPIC, LATCHED_QOS)
-            self._ready_timer = self.create_timer(0.05, self._check_ready, clock=STEADY_CLOCK)
         else:
             self.create_timer(self.schedule.tick_period_s * every_ticks,
                               self._realtime_tick, clock=STEADY_CLOCK)

@@ -24,7 +24,11 @@ held), never a hang. With ``duration_s`` > 0 the node stops by itself after
 that much simulated time and exits 0.
 
 Realtime: a steady wall-clock timer integrates one tick per period with the
-newest command; messages are stamped with the ROS clock.
+newest command; messages are stamped with the ROS clock. With
+``start_barrier.realtime`` (``run_scenario`` sets it) the timer starts only
+once the same start barrier is met, so that no node is still importing when
+the vehicle's clock runs; without it the clock runs from start-up, for
+nodes started by hand.
 
 Input validation (one rate-limited log line per topic and field naming the
 value; each refused message is counted in the summary's ``rejected_messages``)
@@ -125,36 +129,40 @@ class QuadSimNode(Node):
                                   'shut down)', 0.0, 1e6)
         self.barrier_nodes = list(declare(
             self, 'start_barrier.nodes', [''],
-            'lockstep: node names that must be in the graph before tick 0'))
+            'node names that must be in the graph before tick 0'))
         self.barrier_topics = list(declare(
             self, 'start_barrier.topics', [''],
-            'lockstep: topics (relative to /quad) between other nodes that must each show a '
+            'topics (relative to /quad) between other nodes that must each show a '
             'publisher and a subscriber in the graph before tick 0'))
         self.barrier_odom_subscribers = declare(
             self, 'start_barrier.odom_subscribers', 1,
-            'lockstep: matched /quad/odom subscriptions needed before tick 0', 0, 100)
+            'matched /quad/odom subscriptions needed before tick 0', 0, 100)
         self.barrier_wrench_publishers = declare(
             self, 'start_barrier.wrench_publishers', 1,
-            'lockstep: matched /quad/wrench_cmd publishers needed before tick 0', 0, 100)
+            'matched /quad/wrench_cmd publishers needed before tick 0', 0, 100)
         self.barrier_player = declare(
             self, 'start_barrier.scenario_player', False,
-            'lockstep: wait for the scenario player\'s events (its published_events count) '
+            'wait for the scenario player\'s events (its published_events count) '
             'before tick 0')
         self.barrier_ready_nodes = list(declare(
             self, 'start_barrier.ready_nodes', [''],
-            'lockstep: nodes (in /quad) whose latched <node>/ready flag must be true before '
+            'nodes (in /quad) whose latched <node>/ready flag must be true before '
             'tick 0: each says its own links are matched (quad_common.readiness)'))
         self.barrier_subscribers = parse_subscriber_counts(declare(
             self, 'start_barrier.subscribers', [''],
-            'lockstep: <topic>=<count> for outputs (besides /quad/odom) that must match '
+            '<topic>=<count> for outputs (besides /quad/odom) that must match '
             'that many subscriptions before tick 0'), 'start_barrier.subscribers')
         self.barrier_settle_s = declare(
             self, 'start_barrier.settle_s', 0.5,
-            'lockstep: wall time to wait after the barrier is met, s', 0.0, 60.0)
+            'wall time to wait after the barrier is met, s', 0.0, 60.0)
         self.barrier_timeout_s = declare(
             self, 'start_barrier.timeout_s', 60.0,
-            'lockstep: give up (exit 1) if the barrier is not met in this wall time, s',
+            'give up (exit 1) if the barrier is not met in this wall time, s',
             0.1, 3600.0)
+        self.barrier_in_realtime = declare(
+            self, 'start_barrier.realtime', False,
+            'realtime: meet the same start barrier before the clock starts (run_scenario '
+            'sets it; false: tick from start-up, for nodes started by hand in any order)')
         self.max_disturbance_n = declare(
             self, 'limits.max_disturbance_force_n', DEFAULT_MAX_DISTURBANCE_FORCE_N,
             'largest accepted disturbance force magnitude, N', 0.0, 1e5)
@@ -242,13 +250,13 @@ class QuadSimNode(Node):
         self.create_subscription(JointTrajectory, topics.PAYLOAD_FLOW, self._on_flow, EVENT_QOS)
         self.create_subscription(WrenchStamped, topics.DISTURBANCE_FORCE, self._on_disturbance,
                                  EVENT_QOS)
-        if self.mode == 'realtime':
-            self.create_timer(self.schedule.tick_period_s, self._realtime_tick,
-                              clock=STEADY_CLOCK)
+        waits = self.mode == 'lockstep' or self.barrier_in_realtime
+        if not waits:
+            self.start_realtime_clock()
         self.get_logger().info(
             f'{self.mode} mode, {1.0 / self.schedule.tick_period_s:g} Hz, '
             f'{self.core.plant.mass_kg:g} kg on the ground ({payload_kg:g} kg payload)'
-            + ('; ticking' if self.mode == 'realtime' else '; waiting for the start barrier'))
+            + ('; waiting for the start barrier' if waits else '; ticking'))
 
     # -- inputs ----------------------------------------------------------
     def _reject(self, topic: str, reason: str) -> None:
@@ -425,6 +433,10 @@ class QuadSimNode(Node):
                                               f'{report.describe()}')
         self.counters['ticks'] += 1
 
+    def start_realtime_clock(self) -> None:
+        """Realtime: integrate one tick per period of the steady clock from now on."""
+        self.create_timer(self.schedule.tick_period_s, self._realtime_tick, clock=STEADY_CLOCK)
+
     def _realtime_tick(self) -> None:
         if self.finished:
             return
@@ -563,6 +575,10 @@ def _event_topic(event) -> str:
 
 def _run(node: QuadSimNode, executor, stop) -> int:
     if node.mode == 'realtime':
+        if node.barrier_in_realtime:
+            if not node.wait_for_peers(executor, stop):
+                return 0 if stop else 1
+            node.start_realtime_clock()
         while not stop and not node.finished:
             executor.spin_once(timeout_sec=0.1)
         return 0

@@ -385,7 +385,9 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
         # The recorder, and on /clock the orchestrator's watcher besides.
         'start_barrier.subscribers': [f'{topic}={2 if topic == topics.CLOCK else 1}'
                                       for topic in SIM_RECORDED],
-        'start_barrier.scenario_player': True, **fast}))
+        'start_barrier.scenario_player': True,
+        # Realtime too: the vehicle's clock starts when every node is up.
+        'start_barrier.realtime': mode == 'realtime', **fast}))
     set_file = ('--ros-args', '--params-file', str(params_path or params_file(controller_set)))
     if controller_set == 'fo_ib':
         plans.append(NodePlan('mass_estimator', 'mass_estimator', 'mass_estimator_node',

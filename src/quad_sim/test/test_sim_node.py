@@ -5,6 +5,7 @@ message stamped t_k with a wrench command stamped t_k.
 """
 
 import json
+import time
 
 import pytest
 from geometry_msgs.msg import InertiaStamped, WrenchStamped
@@ -258,3 +259,29 @@ def test_command_loss_engages_the_land_failsafe_and_commands_take_over_again(lea
     assert summary['failsafe_activations'] == 1
     assert summary['failsafe_ticks'] >= landed_at - silent_from - 20
     assert summary['missed_deadlines'] >= summary['failsafe_ticks']
+
+
+def test_realtime_clock_starts_only_once_the_start_barrier_is_met(lease, controller, tmp_path):
+    """With start_barrier.realtime the vehicle's clock waits for a slow node's ready flag."""
+    from std_msgs.msg import Bool
+
+    from quad_common.qos import LATCHED_QOS
+    from quad_common.readiness import ready_topic_of
+    sim = start_node(lease, 'quad_sim', 'quad_sim_node', tmp_path,
+                     params={'mode': 'realtime', 'start_barrier.realtime': True,
+                             'start_barrier.ready_nodes': ['slow_node'],
+                             'start_barrier.settle_s': 0.1})
+    try:
+        # Up and matched, but the flag is down: no tick for 3 s of wall time.
+        controller.spin_until(lambda: False, 3.0)
+        assert controller.odom == [], sim.log()
+        assert sim.process.poll() is None, sim.log()
+        ready = controller.node.create_publisher(Bool, ready_topic_of('slow_node'), LATCHED_QOS)
+        raised_ns = time.time_ns()
+        ready.publish(Bool(data=True))
+        assert controller.spin_until(lambda: len(controller.odom) >= 250, 30.0), sim.log()
+    finally:
+        assert sim.stop() == 0, sim.log()
+    # Realtime stamps are the ROS (system) clock: the first tick came after the flag.
+    assert stamp_to_ns(controller.odom[0].header.stamp) >= raised_ns
+    assert 'start barrier met' in sim.log()
