@@ -68,6 +68,7 @@ from quad_common.lockstep import (MAX_STREAM_LEAD_NS, Arrival, InputRule, TickGa
 from quad_common.params import declare
 from quad_common.qos import LATCHED_QOS, STREAM_QOS
 from quad_common.readiness import READY_TOPIC, LinkCheck, parse_subscriber_counts
+from quad_common.summary import summary_line
 from quad_common.time_mode import MODES, ModeState, TimeModeCheck, refusal_line
 from quad_common import diagnostics
 from quad_common.diagnostics import DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_TOPIC, diagnostics_msg
@@ -617,7 +618,7 @@ def run_node(factory: Callable[[], Node], args: Optional[list[str]] = None,
     ``-h``/``--help`` among the non-ROS arguments prints :func:`node_help`
     and returns 0 (1 if the node cannot be built with its defaults) without
     joining a ROS graph. At exit the node's summary is
-    printed as a human line (:func:`summary_line`) and, when stdout is not a
+    printed as a human line (:func:`~quad_common.summary.summary_line`) and, when stdout is not a
     terminal (a log file the orchestrator parses), as ``QUAD_SUMMARY {json}``.
     """
     argv = list(sys.argv if args is None else args)
@@ -662,55 +663,17 @@ def run_node(factory: Callable[[], Node], args: Optional[list[str]] = None,
 
 
 # -- exit summary ----------------------------------------------------------
-#: Unit suffixes of summary keys, as written in the human line.
-_SUMMARY_UNITS = (('_ms', 'ms'), ('_kg', 'kg'), ('_s', 's'))
-
-
-def _summary_number(value: float) -> str:
-    return f'{value:.3f}'.rstrip('0').rstrip('.')
-
-
-def human_summary(summary: dict[str, Any]) -> str:
-    """A node summary as one line: ``attitude_controller: 5000 ticks, 0 missed deadlines, ...``.
-
-    Counts read "N name", measurements "name X unit" (the unit from the key's
-    suffix: ``_s``, ``_ms``, ``_kg``), flags "name" or "not name", a mapping
-    the number of its entries; the time mode closes the line in brackets.
-    """
-    parts = []
-    for key, value in summary.items():
-        if key in ('node', 'mode') or value is None:
-            continue
-        words = key.replace('_', ' ')
-        if isinstance(value, bool):
-            parts.append(words if value else f'not {words}')
-        elif isinstance(value, int):
-            parts.append(f'{value} {words}')
-        elif isinstance(value, float):
-            name, unit = key, ''
-            for suffix, symbol in _SUMMARY_UNITS:
-                if key.endswith(suffix):
-                    name, unit = key[:-len(suffix)], f' {symbol}'
-                    break
-            parts.append(f'{name.replace("_", " ")} {_summary_number(value)}{unit}')
-        elif isinstance(value, dict):
-            parts.append(f'{len(value)} {words}')
-        else:
-            parts.append(f'{words} {value}')
-    mode = f' ({summary["mode"]})' if summary.get('mode') else ''
-    return f'{summary.get("node", "node")}: {", ".join(parts) or "no counters"}{mode}'
-
-
 def print_summary(node: Node, summary: dict[str, Any]) -> None:
     """Print a node's exit summary: a human line, then the JSON marker unless on a terminal.
 
     The human line is the node's own ``summary_line()`` if it has one, else
-    :func:`human_summary`. The ``QUAD_SUMMARY {json}`` line is what the
-    orchestrator and the tests parse from a node's log (stdout a file or a
-    pipe); on a terminal it would only be noise.
+    :func:`quad_common.summary.summary_line`. The ``QUAD_SUMMARY {json}`` line
+    is what the orchestrator and the tests parse from a node's log (stdout a
+    file or a pipe); on a terminal it would only be noise.
     """
     own = getattr(node, 'summary_line', None)
-    print(own() if callable(own) else human_summary(summary), flush=True)
+    print(own() if callable(own) else summary_line(None, summary, with_mode=True),
+          flush=True)
     if not sys.stdout.isatty():
         print(f'{SUMMARY_MARKER} {json.dumps(summary)}', flush=True)
 

@@ -97,6 +97,7 @@ from quad_common import topics
 from quad_common.config import ConfigError, config_dir, load_schedule, load_vehicle
 from quad_common.isolation import DomainLease, NodeProcess, start_node
 from quad_common.node_base import SUMMARY_MARKER
+from quad_common.summary import summary_line
 
 from quad_sim.engine import build_controller_set
 from quad_sim.metrics import FAIL, NOT_APPLICABLE, PASS
@@ -960,61 +961,6 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
 
 
 # -- what a run prints at its end --------------------------------------------------------
-#: How a field of a node's summary reads in its summary line (a format of the
-#: value). A field not listed reads generically: its name in words and its value.
-SUMMARY_FIELDS = {
-    'ticks': '{} ticks', 'missed_deadlines': '{} missed deadlines',
-    'rejected_messages': '{} rejected messages', 'core_faults': '{} core faults',
-    'saturated_ticks': 'saturated {} ticks', 'failsafe_activations': 'failsafe {} activations',
-    'failsafe_ticks': 'failsafe for {} ticks', 'late_inputs': '{} late inputs',
-    'late_events': '{} late events', 'late_setpoints': '{} late setpoints',
-    'setpoints_applied': '{} setpoints applied', 'stale_terms': '{} stale altitude terms',
-    'restarts': 'restarted {} times', 'geofence_breaches': '{} geofence breaches',
-    'time_mode_refusals': '{} time-mode refusals',
-    'wall_ticking_s': 'ticked for {:.2f} s of wall time', 'sim_time_s': 'to sim time {:.2f} s',
-    'final_mass_kg': 'final mass {:.2f} kg', 'messages': '{} messages',
-    'wall_s': '{:.2f} s of wall time', 'cpu_s': '{:.2f} s of CPU',
-    'published': 'published {} commands', 'resent_setpoints': '{} setpoints resent',
-}
-#: Summary fields the summary line leaves out (said elsewhere, or no news).
-_SUMMARY_SKIPPED = ('node', 'mode', 'bag', 'scenario', 'log_time')
-_UNIT_SUFFIXES = (('_s', 's'), ('_kg', 'kg'), ('_m', 'm'), ('_n', 'N'))
-
-
-def _field_text(key: str, value) -> str:
-    words = key.replace('_', ' ')
-    if key == 'closed':
-        return 'bag closed' if value else 'bag NOT closed'
-    if key == 'topics' and isinstance(value, dict):
-        return f'on {sum(1 for count in value.values() if count)} of {len(value)} topics'
-    if key in SUMMARY_FIELDS and not isinstance(value, (bool, dict, list)):
-        try:
-            return SUMMARY_FIELDS[key].format(value)
-        except (TypeError, ValueError):     # e.g. None where a number was expected
-            return f'{words} {value}'
-    if isinstance(value, bool):
-        return words if value else f'not {words}'
-    if isinstance(value, int):
-        return f'{value} {words}'
-    if isinstance(value, float):
-        for suffix, unit in _UNIT_SUFFIXES:
-            if key.endswith(suffix):
-                return f'{key[:-len(suffix)].replace("_", " ")} {value:.4g} {unit}'
-        return f'{words} {value:.4g}'
-    if isinstance(value, (dict, list)):
-        return f'{words}: {len(value)} entries'
-    return f'{words} {value}'
-
-
-def summary_line(name: str, summary: dict) -> str:
-    """One readable line of a node's summary: ``quad_sim: 1500 ticks, 0 missed deadlines, ...``."""
-    summary = dict(summary)
-    if 'published' in summary and 'total' in summary:     # the scenario player's
-        summary['published'] = f'{summary["published"]} of {summary.pop("total")}'
-    fields = [_field_text(k, v) for k, v in summary.items() if k not in _SUMMARY_SKIPPED]
-    return f'{name}: {", ".join(fields)}'
-
-
 def _count(n: int, word: str, plural: Optional[str] = None) -> str:
     return f'{n} {word if n == 1 else plural or word + "s"}'
 

@@ -19,10 +19,11 @@ import pytest
 
 from quad_common.config import ConfigError, config_dir, load_schedule, load_vehicle
 from quad_common.param_spec import load_node_parameters
+from quad_common.summary import summary_line
 from quad_sim import orchestrator
 from quad_sim.engine import build_controller_set
 from quad_sim.orchestrator import (Progress, controller_parameters, command_line_parameters,
-                                   safety_warnings, summary_line)
+                                   safety_warnings)
 from quad_sim.scenario import load_scenario
 from quad_sim.tuning.output import parameter_file_text
 
