@@ -141,8 +141,8 @@ def main(argv=None) -> int:
     cores = len(os.sched_getaffinity(0))
     result['cpu_ms_per_tick_total'] = total_ms
     result['cpu_bound_rtf'] = cores * 2.0 / total_ms
-    print(f'\nCPU per tick while ticking (best EventsExecutor run, /proc CPU time of each '
-          f'process, user + system, all threads):')
+    print('\nCPU per tick while ticking (best EventsExecutor run, /proc CPU time of each '
+          'process, user + system, all threads):')
     for name, ms in sorted(ev['cpu_ms_per_tick'].items(), key=lambda kv: -kv[1]):
         print(f'  {name:<22}{ms:6.3f} ms/tick  ({ev["cpu_cores"][name]:.2f} cores)')
     print(f'  {"all processes":<22}{total_ms:6.3f} ms/tick -> on {cores} cores at most '

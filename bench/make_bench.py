@@ -176,7 +176,8 @@ def tuning_full_sentence() -> str:
             f'(default budget and runs from `config/tuning.yaml`, both controllers, '
             f'{t["jobs"]} worker processes on {t["cpus"]} CPUs) took **{t["wall_s"]:.0f} s '
             f'({t["wall_s"] / 60:.1f} min)** of wall time, measured by `make bench-tuning` '
-            f'(`python bench/bench_tuning.py --full-only --json {TUNING_FULL_JSON.relative_to(ROOT)}`) '
+            '(`python bench/bench_tuning.py --full-only --json '
+            f'{TUNING_FULL_JSON.relative_to(ROOT)}`) '
             f'on {t["finished"][:16].replace("T", " ")} UTC, load average '
             f'{t["load_average_at_start"]:.2f} at its start.')
 

@@ -17,7 +17,6 @@ from pathlib import Path
 import pytest
 
 from quad_common.isolation import RosTestHarness, find_executable
-from quad_common.pytest_fixtures import lease  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
 ROS2RUN = ROOT / 'scripts' / 'ros2run'

@@ -258,5 +258,5 @@ def test_fuzzed_run_flies_exactly_like_a_clean_one(tmp_path, clean_odometry):
             if (topic, node) == (topics.MASS_ESTIMATE, 'attitude_controller'):
                 continue
             log = (tmp_path / 'logs' / f'{node}.log').read_text()
-            assert f'2 publishers on {topics.absolute(topic)} (' in log and '/quad/fuzzer' in log, \
-                (node, topic)
+            assert f'2 publishers on {topics.absolute(topic)} (' in log, (node, topic)
+            assert '/quad/fuzzer' in log, (node, topic)

@@ -1,5 +1,3 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 PACKAGE = 'fo_attitude_controller'
@@ -16,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='quad maintainers',
     maintainer_email='maintainers@users.noreply.github.com',
-    description='Cascade fractional-order PI (angle) / PD (rate) attitude control with a classic cascade PID baseline.',
+    description=('Cascade fractional-order PI (angle) / PD (rate) attitude control with a classic'
+                 ' cascade PID baseline.'),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

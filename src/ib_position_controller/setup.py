@@ -1,5 +1,3 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 PACKAGE = 'ib_position_controller'
@@ -16,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='quad maintainers',
     maintainer_email='maintainers@users.noreply.github.com',
-    description='Integral backstepping position control with adaptive disturbance compensation and a classic PID baseline.',
+    description=('Integral backstepping position control with adaptive disturbance compensation '
+                 'and a classic PID baseline.'),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

@@ -1,5 +1,3 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 PACKAGE = 'mass_estimator'
@@ -16,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='quad maintainers',
     maintainer_email='maintainers@users.noreply.github.com',
-    description='Online mass estimation: the paper\'s Lyapunov adaptive law (Eq. 34) and a hover-thrust Kalman filter.',
+    description=('Online mass estimation: the paper\'s Lyapunov adaptive law (Eq. 34) and a '
+                 'hover-thrust Kalman filter.'),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

@@ -20,7 +20,8 @@ setup(
     zip_safe=True,
     maintainer='quad maintainers',
     maintainer_email='maintainers@users.noreply.github.com',
-    description='Shared glue of the quadrotor stack: topic names, QoS, message <-> numpy conversions, the lockstep tick helper, configuration loading.',
+    description=('Shared glue of the quadrotor stack: topic names, QoS, message <-> numpy '
+                 'conversions, the lockstep tick helper, configuration loading.'),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

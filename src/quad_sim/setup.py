@@ -1,5 +1,3 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 PACKAGE = 'quad_sim'
@@ -16,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='quad maintainers',
     maintainer_email='maintainers@users.noreply.github.com',
-    description='Nonlinear 6-DOF variable-mass quadrotor plant node, scenarios, orchestrator, MCAP recording, replay, reports and gain tuning.',
+    description=('Nonlinear 6-DOF variable-mass quadrotor plant node, scenarios, orchestrator, '
+                 'MCAP recording, replay, reports and gain tuning.'),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

@@ -1,1 +1,3 @@
-"""Cascade fractional-order PI (angle) / PD (rate) attitude control with a classic cascade PID baseline."""
+"""Cascade fractional-order PI (angle) / PD (rate) attitude control with a classic cascade PID
+baseline.
+"""

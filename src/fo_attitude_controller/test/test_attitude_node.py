@@ -140,7 +140,7 @@ def test_realtime_publishes_at_500_hz_and_fails_safe_without_setpoints(lease, ha
 ])
 def test_lockstep_watchdog_commands_level_at_the_hover_thrust_of_the_mass_estimate(
         lease, harness, tmp_path, controller, estimate_kg, hover_kg, source):
-    """No valid setpoint for setpoint_timeout_s: level attitude and m_hat g, not the last thrust."""
+    """No valid setpoint for setpoint_timeout_s: level attitude, m_hat g, not the last thrust."""
     node = start_node(lease, 'fo_attitude_controller', 'attitude_controller_node', tmp_path,
                       params={'controller': controller, 'setpoint_timeout_s': 0.02,
                               'nominal_mass_kg': 14.0, 'deadline_timeout_s': 0.05})

@@ -1,1 +1,3 @@
-"""Integral backstepping position control with adaptive disturbance compensation and a classic PID baseline."""
+"""Integral backstepping position control with adaptive disturbance compensation and a classic PID
+baseline.
+"""

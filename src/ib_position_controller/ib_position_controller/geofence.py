@@ -54,7 +54,8 @@ class Geofence:
         Distance of the hold point inside the crossed faces, >= 0.
     """
 
-    def __init__(self, box: Sequence[tuple[float, float]], hold_inset_m: float = DEFAULT_HOLD_INSET_M):
+    def __init__(self, box: Sequence[tuple[float, float]],
+                 hold_inset_m: float = DEFAULT_HOLD_INSET_M):
         if len(box) != 3 or any(not low < high for low, high in box):
             raise ValueError(f'box must be three (low, high) pairs with low < high, got {box!r}')
         if not hold_inset_m >= 0.0:

@@ -256,7 +256,8 @@ def _describe_point(point) -> str:
 
 
 def _describe_reference(reference) -> str:
-    return f'{_describe_point(reference.position_m)} m, yaw {math.degrees(reference.yaw_rad):.1f} deg'
+    yaw_deg = math.degrees(reference.yaw_rad)
+    return f'{_describe_point(reference.position_m)} m, yaw {yaw_deg:.1f} deg'
 
 
 def _finite_command(out) -> bool:

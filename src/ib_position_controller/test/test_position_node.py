@@ -146,7 +146,7 @@ def summary_of(node):
 
 
 def test_lockstep_one_setpoint_per_due_tick_hover_thrust_and_signs(lease, harness, tmp_path):
-    """At rest the reference holds the first odometry (U1 = m_hat g); a pose pulls the right way."""
+    """At rest the reference holds the first odometry (U1 = m_hat g); a pose pulls its way."""
     node = start_node(lease, PACKAGE, EXECUTABLE, tmp_path)
     mass_kg = 20.0
     # Small enough in z that U1 stays below its ceiling (vertical priority would

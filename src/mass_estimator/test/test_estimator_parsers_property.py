@@ -6,7 +6,6 @@ thrust and torques) in the right frame, or is refused with
 ``InvalidMessage`` naming the field; nothing else is raised.
 """
 
-import math
 
 from geometry_msgs.msg import WrenchStamped
 from hypothesis import given, strategies as st

@@ -45,7 +45,8 @@ def statuses_of(msg) -> list[NodeStatus]:
     """The statuses of a received DiagnosticArray."""
     out = []
     for status in msg.status:
-        level = status.level[0] if isinstance(status.level, (bytes, bytearray)) else int(status.level)
+        raw = status.level
+        level = raw[0] if isinstance(raw, (bytes, bytearray)) else int(raw)
         out.append(NodeStatus(status.name, level, status.message,
                               {kv.key: kv.value for kv in status.values}))
     return out

@@ -30,11 +30,12 @@ in the log line); and a valid input stamped before the newest valid
 message of its input and (lockstep) the newest tick computed is refused as
 out of time order. What they cannot stop, a foreign valid message that
 arrives before the real one, the node makes visible: it names a second
-publisher on a stream topic it reads in one warning (:class:`PublisherWatch`). Each refusal is counted in ``rejected_messages``. A
-message that arrives after a missed deadline released its tick is kept as
-the newest value, counted in ``late_inputs`` and logged. A zero stamp on a
-stream input is a stamp like any other (a stream has no "next tick"), so
-after tick 0 it is out of order.
+publisher on a stream topic it reads in one warning (:class:`PublisherWatch`).
+Each refusal is counted in ``rejected_messages``. A message that arrives
+after a missed deadline released its tick is kept as the newest value,
+counted in ``late_inputs`` and logged. A zero stamp on a stream input is a
+stamp like any other (a stream has no "next tick"), so after tick 0 it is
+out of order.
 """
 
 from __future__ import annotations

@@ -16,8 +16,8 @@ from quad_common.conversions import (InvalidMessage, force_from_msg, mass_estima
                                      odometry_from_bytes, odometry_bytes, payload_drop_msg,
                                      payload_drop_from_msg, payload_flow_from_msg,
                                      payload_flow_msg, quaternion_from_msg, quaternion_msg,
-                                     thrust_setpoint_from_msg, vector3_msg, wrench_command_from_msg,
-                                     wrench_command_msg, wrench_msg)
+                                     thrust_setpoint_from_msg, vector3_msg,
+                                     wrench_command_from_msg, wrench_command_msg, wrench_msg)
 
 VEHICLE = load_vehicle()
 LIMITS = InputLimits.for_vehicle(VEHICLE)

@@ -1,1 +1,3 @@
-"""Nonlinear 6-DOF variable-mass quadrotor plant node, scenarios, orchestrator, MCAP recording, replay, reports and gain tuning."""
+"""Nonlinear 6-DOF variable-mass quadrotor plant node, scenarios, orchestrator, MCAP recording,
+replay, reports and gain tuning.
+"""

@@ -166,7 +166,7 @@ class Commander:
         self.spin_until(lambda: False, budget_s)
 
     def send(self, topic: str, msg, what: str) -> None:
-        """Publish ``msg`` on ``topic`` once a subscription matched; wait for its acknowledgement."""
+        """Publish ``msg`` on ``topic`` once a subscription matched; await its acknowledgement."""
         from quad_common.qos import EVENT_QOS
         publisher = self.node.create_publisher(type(msg), topic, EVENT_QOS)
         name = self.node.resolve_topic_name(topic)

@@ -266,7 +266,8 @@ class HostileMessages:
 
     def _mass_value(self, low: float, high: float) -> float:
         return float(self._pick((
-            low - float(self.rng.uniform(1e-6, low)), high * (1 + float(self.rng.uniform(1e-6, 1))),
+            low - float(self.rng.uniform(1e-6, low)),
+            high * (1 + float(self.rng.uniform(1e-6, 1))),
             -1.0, 0.0, 5e-324, *NON_FINITE, *HUGE)))
 
     def _mass_estimate(self, stamp_ns: int):

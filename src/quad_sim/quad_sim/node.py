@@ -58,12 +58,12 @@ value; each refused message is counted in the summary's ``rejected_messages``)
 
 Command-loss failsafe (:mod:`quad_sim.failsafe`): after
 ``failsafe.missed_ticks`` consecutive ticks without a valid wrench command
-(lockstep: missed deadlines; a valid command that
-arrives late, after its tick, shows a slow but live controller and restarts
-the count; the last command is held until then) or ``failsafe.command_timeout_s`` of wall time without one
-(realtime), the node flies the onboard "land" behaviour instead: level
-attitude, descent at ``failsafe.descent_rate_m_s``, motors off on the
-ground. It logs that once, counts ``failsafe_activations`` and
+(lockstep: missed deadlines; a valid command that arrives late, after its
+tick, shows a slow but live controller and restarts the count; the last
+command is held until then) or ``failsafe.command_timeout_s`` of wall time
+without one (realtime), the node flies the onboard "land" behaviour
+instead: level attitude, descent at ``failsafe.descent_rate_m_s``, motors
+off on the ground. It logs that once, counts ``failsafe_activations`` and
 ``failsafe_ticks``, and returns to the commands when a valid one arrives.
 Before the first valid command the vehicle rests (motors off): no failsafe.
 """
@@ -74,7 +74,6 @@ import sys
 import time
 from typing import Optional
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import InertiaStamped, WrenchStamped
 from nav_msgs.msg import Odometry
@@ -270,7 +269,7 @@ class QuadSimNode(Node):
         return self.core.time_ns
 
     def _event_stamp_ns(self, msg) -> int:
-        """An event's effect time on the plant's clock; InvalidMessage if the stamp is malformed."""
+        """An event's effect time on the plant's clock; InvalidMessage for a malformed stamp."""
         stamp_ns = received_stamp_ns(msg.header.stamp)
         if self.mode == 'realtime' and stamp_ns != 0:
             # Realtime stamps are ROS (wall) time; the plant counts from its start.
@@ -451,7 +450,8 @@ class QuadSimNode(Node):
             silent_s = time.monotonic() - self.last_command_wall_s
             if silent_s > self.failsafe_timeout_s:
                 self._set_failsafe(True, f'no valid /quad/wrench_cmd for {silent_s:.3f} s '
-                                         f'(failsafe.command_timeout_s {self.failsafe_timeout_s:g})')
+                                         '(failsafe.command_timeout_s '
+                                         f'{self.failsafe_timeout_s:g})')
             else:
                 self._set_failsafe(False, 'a valid /quad/wrench_cmd arrived')
         self._integrate(self.command)
@@ -536,7 +536,8 @@ class QuadSimNode(Node):
                         self.ticks_without_command >= self.failsafe_missed_ticks):
                     self._set_failsafe(True, f'no valid /quad/wrench_cmd for '
                                              f'{self.ticks_without_command} consecutive ticks '
-                                             f'(failsafe.missed_ticks {self.failsafe_missed_ticks})')
+                                             '(failsafe.missed_ticks '
+                                             f'{self.failsafe_missed_ticks})')
             else:
                 self.command = command
                 self.ticks_without_command = 0

@@ -457,8 +457,8 @@ def _stop_all(processes: dict[str, NodeProcess]) -> None:
     """SIGINT every node, the recorder last; SIGKILL what will not stop.
 
     The nodes other than the recorder are signalled all at once: each may
-    spend up to :data:`quad_common.node_base.ACK_TIMEOUT_S` waiting for a dead reader's acknowledgements
-    (after a kill), and one after the other those waits would add up.
+    spend up to :data:`quad_common.node_base.ACK_TIMEOUT_S` waiting for a dead
+    reader's acknowledgements (after a kill), and one after the other those waits would add up.
     """
     others = [p for name, p in processes.items() if name != 'bag_recorder']
     for process in others:

@@ -284,7 +284,8 @@ def airdrop_signals(with_estimate=True, flow=None):
 
 def test_analyse_run_airdrop():
     signals, (m10, m14) = airdrop_signals()
-    criteria = {'final_position_error_m': 0.01, 'max_altitude_deviation_after_mass_change_m': 0.025,
+    criteria = {'final_position_error_m': 0.01,
+                'max_altitude_deviation_after_mass_change_m': 0.025,
                 'mass_estimate_error_ratio': 0.02, 'path_rms_error_m': 0.1,
                 'max_missed_deadlines': 0}
     r = metrics.analyse_run(signals, criteria, missed_deadlines=2)

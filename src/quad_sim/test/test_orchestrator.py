@@ -204,7 +204,7 @@ def test_every_non_zero_safety_counter_is_a_warning_with_numbers_and_units(tmp_p
         by_node.setdefault(line.split(': ')[1], []).append(line)
     sim = ' '.join(by_node['quad_sim'])
     dt = SCHEDULE.tick_period_s
-    assert f'the land failsafe took over 2 times' in sim
+    assert 'the land failsafe took over 2 times' in sim
     assert f'150 ticks ({150 * dt:.3f} s of sim time)' in sim
     assert f'the rotors saturated on 12 ticks ({12 * dt:.3f} s of sim time)' in sim
     assert 'refused 3 invalid messages' in sim
@@ -328,7 +328,7 @@ class Terminal(io.StringIO):
 
 
 def _fly(progress, clock, steps, start_moving=1.0, rtf=0.5, step_s=0.2):
-    """Call ``update`` every ``step_s`` of wall time; sim time moves at ``rtf`` after ``start_moving``."""
+    """``update`` every ``step_s`` of wall time; sim time runs at ``rtf`` from ``start_moving``."""
     for k in range(steps + 1):
         clock.now = 1000.0 + k * step_s
         progress.update(max(0.0, (k * step_s - start_moving) * rtf))

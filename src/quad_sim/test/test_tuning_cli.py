@@ -117,7 +117,8 @@ def test_worker_processes_give_the_same_results(tmp_path):
             '--quiet', '--no-verify']
     assert cli.main([*args, '--jobs', '1', '--out', str(tmp_path / 'one')]) == 0
     assert cli.main([*args, '--jobs', '2', '--out', str(tmp_path / 'two')]) == 0
-    runs = [json.loads((tmp_path / d / 'results.json').read_text())['runs'] for d in ('one', 'two')]
+    runs = [json.loads((tmp_path / d / 'results.json').read_text())['runs']
+            for d in ('one', 'two')]
     key = [(r['seed'], r['best_cost'], r['history']) for r in runs[0]]
     assert key == [(r['seed'], r['best_cost'], r['history']) for r in runs[1]]
 
