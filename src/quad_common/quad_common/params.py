@@ -73,28 +73,14 @@ def _declare(node: Node, name: str, default: Any, ros_descriptor: ParameterDescr
 def declare(node: Node, name: str, default: Any, description: str,
             min_value: float | int | None = None, max_value: float | int | None = None,
             choices: tuple[str, ...] | None = None) -> Any:
-    """Declare one parameter with a descriptor (:func:`descriptor`); return its checked value."""
-    source = f'node {node.get_name()}'
-    is_float = isinstance(default, float)
+    """Declare one parameter with a descriptor (:func:`descriptor`); return its checked value.
 
-    def check(value: Any) -> Any:
-        if is_float:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(source, name, f'is {value!r}; must be a number')
-            value = float(value)
-            if (min_value is not None and value < min_value) or \
-                    (max_value is not None and value > max_value):
-                raise ConfigError(source, name,
-                                  f'is {value!r}; must be in [{min_value}, {max_value}]')
-        elif default is not None and not isinstance(value, type(_ros_value(default))):
-            raise ConfigError(source, name, f'is {value!r} ({type(value).__name__}); must be '
-                              f'{type(_ros_value(default)).__name__}')
-        if choices and value not in choices:
-            raise ConfigError(source, name, f'is {value!r}; must be one of {", ".join(choices)}')
-        return value
-
-    return check(_declare(node, name, default,
-                          descriptor(default, description, min_value, max_value, choices), check))
+    The same as one :class:`~quad_common.param_spec.ParamSpec` given to
+    :func:`declare_specs`: one check, one error type, for every parameter.
+    """
+    from quad_common.param_spec import ParamSpec
+    spec = ParamSpec(name, default, description, min_value, max_value, choices)
+    return declare_specs(node, (spec,))[name]
 
 
 def reject_unknown_overrides(node: Node) -> None:
