@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
-import time
 from pathlib import Path
 
 _ROOT = Path(__file__).resolve().parents[1]
@@ -39,28 +38,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import benchlib  # noqa: E402
 
 
-def _timed(obj, attr: str, sink: list) -> None:
-    inner = getattr(obj, attr)
-    clock = time.perf_counter
-
-    def wrapper(*args, **kwargs):
-        t0 = clock()
-        out = inner(*args, **kwargs)
-        sink.append(clock() - t0)
-        return out
-    setattr(obj, attr, wrapper)
-
-
 def time_set(controller_set: str, estimator: str = 'lyapunov') -> dict:
     vehicle = load_vehicle()
     run = OfflineRun(load_scenario('constant_mass', vehicle), controller_set, duration_s=10.0,
                      estimator=estimator, vehicle=vehicle)
     samples = {'attitude': [], 'position': []}
-    _timed(run.stages.attitude, 'step', samples['attitude'])
-    _timed(run.stages.position, 'step', samples['position'])
+    benchlib.time_calls(run.stages.attitude, 'step', samples['attitude'])
+    benchlib.time_calls(run.stages.position, 'step', samples['position'])
     if run.stages.estimator is not None:
         samples['estimator'] = []
-        _timed(run.stages.estimator, 'step', samples['estimator'])
+        benchlib.time_calls(run.stages.estimator, 'step', samples['estimator'])
     run.run()
     return {k: {'median_us': statistics.median(v) * 1e6, 'calls': len(v)}
             for k, v in samples.items()}

@@ -2,6 +2,7 @@
 
 * :func:`machine_facts`: what ``docs/benchmarks.md`` says about the machine.
 * :func:`write_json`: a benchmark's ``--json`` output.
+* :func:`time_calls`: wrap a method so that each call's wall time is kept.
 * :class:`ScenarioRun`: one ``run_scenario`` as a subprocess, sampling the
   resident memory (RSS) of every node process while it flies.
 * :func:`stream_audit`: per topic of a bag, messages recorded and the stamps
@@ -53,6 +54,19 @@ def write_json(path: Optional[Path], figures) -> None:
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(figures, indent=1) + '\n')
+
+
+def time_calls(obj, attr: str, sink: list) -> None:
+    """Replace ``obj.attr`` by a wrapper that appends each call's wall time (s) to ``sink``."""
+    inner = getattr(obj, attr)
+    clock = time.perf_counter
+
+    def wrapper(*args, **kwargs):
+        t0 = clock()
+        out = inner(*args, **kwargs)
+        sink.append(clock() - t0)
+        return out
+    setattr(obj, attr, wrapper)
 
 
 def rss_mib(pid: int) -> Optional[float]:

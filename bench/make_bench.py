@@ -128,6 +128,16 @@ def summary_rows(r: dict) -> list[tuple]:
             rows.append((f'tuning: compiled ITAE evaluations/s ({controller}, population 30)',
                          f'{t["batched"]:.1f}', f'scalar Python reference {t["scalar"]:.1f}',
                          f'{t["scalar_ratio"]:.0f}x', ''))
+    if 'versus' in r:
+        versus = {row['figure']: row for row in r['versus']['figures']['rows']}
+        for key in ('attitude_fo_us', 'batch64_steps_s', 'batch1_steps_s', 'lockstep_rtf',
+                    'help_attitude_s'):
+            row = versus[key]
+            if row['this_tree'] is None or row['baseline'] is None:
+                continue
+            rows.append((f'{row["label"]}, this tree', _f(row['this_tree'], ',.4g'),
+                         f'{r["versus"]["figures"]["baseline"]} {_f(row["baseline"], ",.4g")}',
+                         f'{row["ratio"]:.2f}x', ''))
     rec = r['recorder']['figures']
     lossless = [x for x in rec if x['lost'] == 0]
     if lossless:
@@ -249,7 +259,9 @@ def write_doc(results: dict, facts: dict, started: datetime.datetime, total_s: f
     out += ['', tuning_full_sentence(), '']
     out += ['## Details', '']
     for key in ('engine', 'controllers', 'attitude', 'lockstep', 'realtime', 'recorder',
-                'tuning'):
+                'tuning', 'versus'):
+        if key not in results:      # a saved run from before the benchmark existed
+            continue
         r = results[key]
         out += [f'### {r["label"]}', '', f'`{r["command"]}` ({r["wall_s"]:.0f} s)', '', '```',
                 r['stdout'], '```', '']
@@ -300,6 +312,8 @@ def main(argv=None) -> int:
             '8', '16'], j / 'recorder.json')
         results['tuning'] = run('Tuning objective', [
             'bench/bench_tuning.py', '--skip-full'], None)
+        results['versus'] = run('This tree against the last commit with Python cores', [
+            'bench/bench_versus.py', '--repeats', '1' if q else '2'], j / 'versus.json')
     total_s = time.monotonic() - t0
     if not q:
         LAST_RUN.parent.mkdir(parents=True, exist_ok=True)
