@@ -135,8 +135,10 @@ def summary_rows(r: dict) -> list[tuple]:
             row = versus[key]
             if row['this_tree'] is None or row['baseline'] is None:
                 continue
-            rows.append((f'{row["label"]}, this tree', _f(row['this_tree'], ',.4g'),
-                         f'{r["versus"]["figures"]["baseline"]} {_f(row["baseline"], ",.4g")}',
+            def num(v):
+                return _f(v, ',.0f' if v >= 1000 else '.3g')
+            rows.append((f'{row["label"]}, this tree', num(row['this_tree']),
+                         f'{r["versus"]["figures"]["baseline"]}: {num(row["baseline"])}',
                          f'{row["ratio"]:.2f}x', ''))
     rec = r['recorder']['figures']
     lossless = [x for x in rec if x['lost'] == 0]
