@@ -26,6 +26,8 @@ __all__ = [
     'LyapunovMassParams',
     'MassBounds',
     'MassEstimate',
+    'checked_initial_mass_kg',
+    'checked_period_s',
 ]
 
 
@@ -118,6 +120,22 @@ class MassBounds:
     def clip(self, mass_kg: float) -> float:
         """Project a mass onto [mass_min_kg, mass_max_kg]."""
         return min(max(mass_kg, self.mass_min_kg), self.mass_max_kg)
+
+
+def checked_period_s(dt_s: float) -> float:
+    """An estimator period, s: in (0, 1]."""
+    if not (math.isfinite(dt_s) and 0.0 < dt_s <= 1.0):
+        raise ValueError(f'dt_s must be in (0, 1] s, got {dt_s!r}')
+    return float(dt_s)
+
+
+def checked_initial_mass_kg(initial_mass_kg: float | None, bounds: MassBounds) -> float:
+    """The initial m_hat, kg: finite, projected onto the bounds (default: the lower one)."""
+    if initial_mass_kg is None:
+        initial_mass_kg = bounds.mass_min_kg
+    if not math.isfinite(initial_mass_kg):
+        raise ValueError(f'initial_mass_kg must be finite, got {initial_mass_kg!r}')
+    return bounds.clip(float(initial_mass_kg))
 
 
 @dataclass(frozen=True)

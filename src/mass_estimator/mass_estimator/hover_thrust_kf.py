@@ -1,6 +1,6 @@
 """Hover-thrust Kalman filter: a mass estimator that needs no controller internals.
 
-Pure core (no rclpy), in the spirit of PX4's ``mc_hover_thrust_estimator``
+Pure (no rclpy), in the spirit of PX4's ``mc_hover_thrust_estimator``
 (``ZeroOrderHoverThrustEkf``): a one-state filter with a random-walk model,
 innovation test-ratio gating, and a variance boost when the innovations stay
 one-sided (a sudden change). PX4 estimates the normalised hover thrust from
@@ -41,47 +41,52 @@ change (both scale y at fixed H); the filter attributes it to the mass.
 
 ``valid`` is True once at least one measurement has been fused and the
 relative one-sigma std(m) / m = sqrt(P) / x is below ``valid_rel_std``.
+
+The step is compiled (:func:`mass_estimator.kernel.kalman_update`, which the
+stage's :func:`~mass_estimator.kernel.kalman_step` and the batch engine run,
+and the period sum of :func:`~mass_estimator.kernel.estimator_add_wrench`);
+this module configures its record and gives the filter alone a Python face.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
-from mass_estimator.config import HoverThrustKfParams, MassBounds, MassEstimate
+import numpy as np
 
-__all__ = ['HoverThrustKalmanFilter', 'KfStatus', 'VerticalThrustAverager']
+from mass_estimator import kernel
+from mass_estimator.config import (HoverThrustKfParams, MassBounds, MassEstimate,
+                                   checked_initial_mass_kg, checked_period_s)
+
+__all__ = ['HoverThrustKalmanFilter', 'KfStatus', 'VerticalThrustAverager', 'kalman_record']
 
 
 class VerticalThrustAverager:
     """Mean of U1 cos(phi) cos(theta) over the wrench commands of one period.
 
-    The estimator node adds every wrench command (500 Hz) with the attitude
-    it was applied at, and takes the mean when the estimator is due.
+    The stage's running sum (:data:`~mass_estimator.kernel.THRUST_WINDOW`)
+    on its own, for a caller that pairs commands and attitudes itself.
     """
 
-    __slots__ = ('_sum', '_count')
+    __slots__ = ('_window',)
 
     def __init__(self) -> None:
-        self._sum = 0.0
-        self._count = 0
+        self._window = kernel.new_records(1, kernel.THRUST_WINDOW)
 
     def add(self, thrust_n: float, roll_rad: float, pitch_rad: float) -> None:
         """Accumulate one command: U1 (N) and the ZYX roll, pitch (rad)."""
-        self._sum += thrust_n * math.cos(roll_rad) * math.cos(pitch_rad)
-        self._count += 1
+        kernel.vertical_thrust_add(self._window, 0, float(thrust_n), float(roll_rad),
+                                   float(pitch_rad))
 
     def take_mean(self) -> float | None:
         """Mean vertical thrust, N (None if nothing was added); resets."""
-        if self._count == 0:
-            return None
-        mean = self._sum / self._count
-        self._sum = 0.0
-        self._count = 0
-        return mean
+        has_mean, mean = kernel.vertical_thrust_take_mean(self._window, 0)
+        return mean if has_mean else None
 
 
-class KfStatus:
-    """Diagnostics of the last step (plain attributes, read-only by convention).
+class KfStatus(NamedTuple):
+    """Diagnostics of the last step.
 
     Attributes
     ----------
@@ -98,22 +103,62 @@ class KfStatus:
     fused_count, rejected_count : int
     """
 
-    __slots__ = ('learning', 'fused', 'innovation_m_s2', 'test_ratio', 'offset_ratio_lpf',
-                 'boosting', 'fused_count', 'rejected_count')
+    learning: bool
+    fused: bool
+    innovation_m_s2: float
+    test_ratio: float
+    offset_ratio_lpf: float
+    boosting: bool
+    fused_count: int
+    rejected_count: int
 
-    def __init__(self) -> None:
-        self.learning = False
-        self.fused = False
-        self.innovation_m_s2 = 0.0
-        self.test_ratio = 0.0
-        self.offset_ratio_lpf = 0.0
-        self.boosting = False
-        self.fused_count = 0
-        self.rejected_count = 0
+    @classmethod
+    def of(cls, record: np.ndarray) -> 'KfStatus':
+        """The diagnostics held in a one-row ESTIMATOR record."""
+        s = record['state']['kalman'][0]
+        return cls(bool(s['learning']), bool(s['fused']), float(s['innovation_m_s2']),
+                   float(s['test_ratio']), float(s['offset_ratio_lpf']), bool(s['boosting']),
+                   int(s['fused_count']), int(s['rejected_count']))
+
+
+def kalman_record(params: HoverThrustKfParams | None = None, bounds: MassBounds | None = None,
+                  initial_mass_kg: float | None = None, gravity_m_s2: float = 9.81,
+                  dt_s: float = 0.01) -> np.ndarray:
+    """One :data:`~mass_estimator.kernel.ESTIMATOR` row running the filter.
+
+    Parameters as :class:`HoverThrustKalmanFilter`'s (validated here).
+    """
+    p = (params or HoverThrustKfParams()).validate()
+    bounds = (bounds or MassBounds()).validate()
+    dt_s = checked_period_s(dt_s)
+    if not (math.isfinite(gravity_m_s2) and gravity_m_s2 > 0.0):
+        raise ValueError(f'gravity_m_s2 must be > 0, got {gravity_m_s2!r}')
+    initial = checked_initial_mass_kg(initial_mass_kg, bounds)
+    record = kernel.new_records(1)
+    kernel.fill_section(record['params'], method=kernel.METHOD_KALMAN, dt_s=dt_s)
+    kernel.fill_section(
+        record['params']['kalman'],
+        inv_mass_min=1.0 / bounds.mass_max_kg, inv_mass_max=1.0 / bounds.mass_min_kg,
+        variance_max=p.initial_std_inv_kg ** 2,
+        process_variance=p.process_noise_inv_kg_sqrt_s ** 2 * dt_s,
+        measurement_variance=p.accel_noise_std_m_s2 ** 2,
+        gate_squared=p.innovation_gate_sigma ** 2,
+        offset_alpha=dt_s / (p.offset_filter_tau_s + dt_s),
+        offset_ratio_threshold=p.offset_ratio_threshold, variance_boost=p.variance_boost,
+        thrust_floor_n=p.min_thrust_fraction * bounds.mass_min_kg * gravity_m_s2,
+        learn_altitude_m=p.ground_altitude_m + p.ground_clearance_m,
+        gravity_m_s2=gravity_m_s2, vertical_drag_n_s_m=p.vertical_drag_n_s_m,
+        valid_rel_std=p.valid_rel_std)
+    x = 1.0 / initial
+    variance = p.initial_std_inv_kg ** 2
+    kernel.fill_section(record['state']['kalman'], inv_mass=x, variance=variance)
+    kernel.fill_section(record['state']['estimate'], mass_kg=1.0 / x, valid=False,
+                        std_kg=math.sqrt(variance) / (x * x), rate_kg_s=0.0)
+    return record
 
 
 class HoverThrustKalmanFilter:
-    """One-state Kalman filter on 1/m with gating and offset boost.
+    """One-state Kalman filter on 1/m with gating and offset boost: a view of its record.
 
     Parameters
     ----------
@@ -127,6 +172,11 @@ class HoverThrustKalmanFilter:
     dt_s : float, s
         Estimator period (default 0.01 = 100 Hz); the velocity difference
         spans it.
+
+    Attributes
+    ----------
+    record : ndarray of ESTIMATOR, one row
+        Parameters and state, stepped by the kernels.
     """
 
     def __init__(self, params: HoverThrustKfParams | None = None,
@@ -134,28 +184,10 @@ class HoverThrustKalmanFilter:
                  gravity_m_s2: float = 9.81, dt_s: float = 0.01):
         self.params = (params or HoverThrustKfParams()).validate()
         self.bounds = (bounds or MassBounds()).validate()
-        if not (math.isfinite(dt_s) and 0.0 < dt_s <= 1.0):
-            raise ValueError(f'dt_s must be in (0, 1] s, got {dt_s!r}')
-        if not (math.isfinite(gravity_m_s2) and gravity_m_s2 > 0.0):
-            raise ValueError(f'gravity_m_s2 must be > 0, got {gravity_m_s2!r}')
+        self.record = kalman_record(self.params, self.bounds, initial_mass_kg, gravity_m_s2,
+                                    dt_s)
         self.dt_s = float(dt_s)
         self.gravity_m_s2 = float(gravity_m_s2)
-        if initial_mass_kg is None:
-            initial_mass_kg = self.bounds.mass_min_kg
-        if not math.isfinite(initial_mass_kg):
-            raise ValueError(f'initial_mass_kg must be finite, got {initial_mass_kg!r}')
-        self._initial_mass = self.bounds.clip(float(initial_mass_kg))
-        p = self.params
-        self._x_min = 1.0 / self.bounds.mass_max_kg
-        self._x_max = 1.0 / self.bounds.mass_min_kg
-        self._p0 = p.initial_std_inv_kg ** 2
-        self._q_dt = p.process_noise_inv_kg_sqrt_s ** 2 * self.dt_s
-        self._r = p.accel_noise_std_m_s2 ** 2
-        self._gate2 = p.innovation_gate_sigma ** 2
-        self._alpha = self.dt_s / (p.offset_filter_tau_s + self.dt_s)
-        self._thrust_floor_n = p.min_thrust_fraction * self.bounds.mass_min_kg * self.gravity_m_s2
-        self._airborne_z = p.ground_altitude_m + p.ground_clearance_m
-        self.reset()
 
     @classmethod
     def from_vehicle(cls, vehicle, params: HoverThrustKfParams | None = None,
@@ -165,31 +197,24 @@ class HoverThrustKalmanFilter:
         return cls(params, MassBounds.from_vehicle(vehicle), initial_mass_kg,
                    vehicle.gravity_m_s2, dt_s)
 
-    def reset(self, mass_kg: float | None = None) -> None:
-        """Restart from ``mass_kg`` (default: the initial mass) with the prior variance."""
-        mass = self._initial_mass if mass_kg is None else self.bounds.clip(float(mass_kg))
-        self._x = 1.0 / mass
-        self._p = self._p0
-        self._prev_velocity = None
-        self._prev_altitude = None
-        self._mass_rate = 0.0
-        self.status = KfStatus()
-
     @property
     def mass_kg(self) -> float:
         """Current estimate 1 / x, kg."""
-        return 1.0 / self._x
+        return float(self.record['state']['estimate']['mass_kg'][0])
 
     @property
     def std_kg(self) -> float:
         """One-sigma of the mass, kg (first order: sqrt(P) / x^2)."""
-        return math.sqrt(self._p) / (self._x * self._x)
+        return float(self.record['state']['estimate']['std_kg'][0])
+
+    @property
+    def status(self) -> KfStatus:
+        """Diagnostics of the last step."""
+        return KfStatus.of(self.record)
 
     def estimate(self) -> MassEstimate:
         """The current output without stepping."""
-        valid = (self.status.fused_count > 0
-                 and math.sqrt(self._p) / self._x < self.params.valid_rel_std)
-        return MassEstimate(1.0 / self._x, valid, self.std_kg, self._mass_rate)
+        return kernel.estimate_of(self.record)
 
     def update(self, vertical_velocity_m_s: float, vertical_thrust_n: float | None,
                altitude_m: float) -> MassEstimate:
@@ -209,47 +234,14 @@ class HoverThrustKalmanFilter:
         Returns
         -------
         MassEstimate
+
+        Raises
+        ------
+        ValueError
+            A non-finite input (the state is left as it was).
         """
-        if not (math.isfinite(vertical_velocity_m_s) and math.isfinite(altitude_m)):
-            raise ValueError(f'non-finite input: v_z={vertical_velocity_m_s!r}, '
-                             f'z={altitude_m!r}')
-        if vertical_thrust_n is not None and not math.isfinite(vertical_thrust_n):
-            raise ValueError(f'non-finite vertical thrust {vertical_thrust_n!r}')
-        p = self.params
-        st = self.status
-        st.learning = st.fused = st.boosting = False
-        mass_before = 1.0 / self._x
-        prev_v, prev_z = self._prev_velocity, self._prev_altitude
-        self._prev_velocity, self._prev_altitude = vertical_velocity_m_s, altitude_m
-
-        self._p = min(self._p + self._q_dt, self._p0)
-        if (prev_v is None or vertical_thrust_n is None
-                or vertical_thrust_n < self._thrust_floor_n
-                or altitude_m <= self._airborne_z or prev_z <= self._airborne_z):
-            self._mass_rate = 0.0
-            return self.estimate()
-
-        st.learning = True
-        y = (vertical_velocity_m_s - prev_v) / self.dt_s + self.gravity_m_s2
-        h = vertical_thrust_n - p.vertical_drag_n_s_m * 0.5 * (vertical_velocity_m_s + prev_v)
-        s = h * h * self._p + self._r
-        innovation = y - h * self._x
-        ratio = innovation * innovation / (self._gate2 * s)
-        st.innovation_m_s2 = innovation
-        st.test_ratio = ratio
-        if ratio <= 1.0:
-            k = self._p * h / s
-            x = self._x + k * innovation
-            self._x = self._x_min if x < self._x_min else (self._x_max if x > self._x_max else x)
-            self._p = (1.0 - k * h) * self._p
-            st.fused = True
-            st.fused_count += 1
-        else:
-            st.rejected_count += 1
-        signed = math.copysign(min(ratio, 1.0), innovation)
-        st.offset_ratio_lpf += self._alpha * (signed - st.offset_ratio_lpf)
-        if abs(st.offset_ratio_lpf) > p.offset_ratio_threshold:
-            self._p = min(self._p + p.variance_boost * self._q_dt, self._p0)
-            st.boosting = True
-        self._mass_rate = (1.0 / self._x - mass_before) / self.dt_s
-        return self.estimate()
+        has_thrust = vertical_thrust_n is not None
+        out = kernel.kalman_update(self.record, 0, float(vertical_velocity_m_s), has_thrust,
+                                   float(vertical_thrust_n) if has_thrust else 0.0,
+                                   float(altitude_m))
+        return kernel.checked_estimate(out)

@@ -1,6 +1,6 @@
 """The paper's Lyapunov adaptive mass law (section 4, Eq. 30-34).
 
-Pure core (no rclpy). Continuous law::
+Pure (no rclpy). Continuous law::
 
     m_hat_dot = a + gamma * z8 * B_z                                   (Eq. 34)
 
@@ -60,19 +60,53 @@ Limits of the law: Eq. (34) assumes the thrust of Eq. (32) is applied. While
 the controller's thrust saturates it is not, and m_hat keeps integrating
 z8 B_z; the projection onto the mass range bounds that wind-up (the contract
 topic carries only z7, z8, B_z, no saturation flag).
+
+The step is compiled (:func:`mass_estimator.kernel.lyapunov_update`, which
+the stage's :func:`~mass_estimator.kernel.lyapunov_step` and the batch
+engine run); this module configures its record and gives the law alone a
+Python face.
 """
 
 from __future__ import annotations
 
 import math
 
-from mass_estimator.config import LyapunovMassParams, MassBounds, MassEstimate
+import numpy as np
 
-__all__ = ['LyapunovMassEstimator']
+from mass_estimator import kernel
+from mass_estimator.config import (LyapunovMassParams, MassBounds, MassEstimate,
+                                   checked_initial_mass_kg, checked_period_s)
+
+__all__ = ['LyapunovMassEstimator', 'lyapunov_record']
+
+
+def lyapunov_record(params: LyapunovMassParams | None = None, bounds: MassBounds | None = None,
+                    initial_mass_kg: float | None = None, dt_s: float = 0.01) -> np.ndarray:
+    """One :data:`~mass_estimator.kernel.ESTIMATOR` row running Eq. (34).
+
+    Parameters as :class:`LyapunovMassEstimator`'s (validated here).
+    """
+    params = (params or LyapunovMassParams()).validate()
+    bounds = (bounds or MassBounds()).validate()
+    dt_s = checked_period_s(dt_s)
+    initial = checked_initial_mass_kg(initial_mass_kg, bounds)
+    record = kernel.new_records(1)
+    kernel.fill_section(record['params'], method=kernel.METHOD_LYAPUNOV, dt_s=dt_s)
+    lyapunov = record['params']['lyapunov']
+    kernel.fill_section(lyapunov, mass_min_kg=bounds.mass_min_kg, mass_max_kg=bounds.mass_max_kg,
+                        gamma=params.gamma, known_mass_rate_kg_s=params.known_mass_rate_kg_s,
+                        rate_alpha=dt_s / (params.rate_filter_tau_s + dt_s),
+                        airborne_altitude_m=params.airborne_altitude_m,
+                        settle_time_s=params.settle_time_s,
+                        settled_rate_kg_s=params.settled_rate_kg_s)
+    record['state']['lyapunov']['mass_kg'] = initial
+    kernel.fill_section(record['state']['estimate'], mass_kg=initial, valid=False,
+                        std_kg=math.nan, rate_kg_s=0.0)
+    return record
 
 
 class LyapunovMassEstimator:
-    """Discrete Eq. (34) with projection and a validity flag.
+    """Discrete Eq. (34) with projection and a validity flag: a view of its record.
 
     Parameters
     ----------
@@ -84,6 +118,11 @@ class LyapunovMassEstimator:
         the paper's constant-mass experiment).
     dt_s : float, s
         Estimator period (default 0.01 = 100 Hz).
+
+    Attributes
+    ----------
+    record : ndarray of ESTIMATOR, one row
+        Parameters and state, stepped by the kernels.
     """
 
     def __init__(self, params: LyapunovMassParams | None = None,
@@ -91,16 +130,8 @@ class LyapunovMassEstimator:
                  initial_mass_kg: float | None = None, dt_s: float = 0.01):
         self.params = (params or LyapunovMassParams()).validate()
         self.bounds = (bounds or MassBounds()).validate()
-        if not (math.isfinite(dt_s) and 0.0 < dt_s <= 1.0):
-            raise ValueError(f'dt_s must be in (0, 1] s, got {dt_s!r}')
+        self.record = lyapunov_record(self.params, self.bounds, initial_mass_kg, dt_s)
         self.dt_s = float(dt_s)
-        if initial_mass_kg is None:
-            initial_mass_kg = self.bounds.mass_min_kg
-        if not math.isfinite(initial_mass_kg):
-            raise ValueError(f'initial_mass_kg must be finite, got {initial_mass_kg!r}')
-        self._initial = self.bounds.clip(float(initial_mass_kg))
-        self._alpha = self.dt_s / (self.params.rate_filter_tau_s + self.dt_s)
-        self.reset()
 
     @classmethod
     def from_vehicle(cls, vehicle, params: LyapunovMassParams | None = None,
@@ -109,23 +140,14 @@ class LyapunovMassEstimator:
         """Bounds from a ``quad_common.config.VehicleParams``."""
         return cls(params, MassBounds.from_vehicle(vehicle), initial_mass_kg, dt_s)
 
-    def reset(self, mass_kg: float | None = None) -> None:
-        """Restart from ``mass_kg`` (default: the initial mass)."""
-        self._mass = self._initial if mass_kg is None else self.bounds.clip(float(mass_kg))
-        self._rate = 0.0
-        self._rate_lpf = 0.0
-        self._airborne_s = 0.0
-
     @property
     def mass_kg(self) -> float:
         """Current m_hat, kg."""
-        return self._mass
+        return float(self.record['state']['estimate']['mass_kg'][0])
 
     def estimate(self) -> MassEstimate:
         """The current output without stepping."""
-        p = self.params
-        valid = self._airborne_s >= p.settle_time_s and abs(self._rate_lpf) <= p.settled_rate_kg_s
-        return MassEstimate(self._mass, valid and self._airborne_s > 0.0, math.nan, self._rate)
+        return kernel.estimate_of(self.record)
 
     def update(self, z8_m_s: float | None, bracket_z_m_s2: float | None,
                altitude_m: float, mass_rate_kg_s: float | None = None) -> MassEstimate:
@@ -147,22 +169,16 @@ class LyapunovMassEstimator:
         -------
         MassEstimate
             m_hat after the step, projected; ``std_kg`` is NaN.
+
+        Raises
+        ------
+        ValueError
+            A non-finite mass rate (the state is left as it was).
         """
-        p = self.params
-        a = p.known_mass_rate_kg_s if mass_rate_kg_s is None else mass_rate_kg_s
-        rate = a
-        if z8_m_s is not None and bracket_z_m_s2 is not None:
-            rate += p.gamma * z8_m_s * bracket_z_m_s2
-        if not math.isfinite(rate):
-            raise ValueError(f'non-finite mass rate from z8={z8_m_s!r}, '
-                             f'B_z={bracket_z_m_s2!r}, a={a!r}')
-        previous = self._mass
-        self._mass = self.bounds.clip(previous + rate * self.dt_s)
-        # The rate actually applied (zero when pinned at a bound).
-        self._rate = (self._mass - previous) / self.dt_s
-        self._rate_lpf += self._alpha * (self._rate - self._rate_lpf)
-        if altitude_m > p.airborne_altitude_m:
-            self._airborne_s += self.dt_s
-        else:
-            self._airborne_s = 0.0
-        return self.estimate()
+        a = self.params.known_mass_rate_kg_s if mass_rate_kg_s is None else mass_rate_kg_s
+        has_terms = z8_m_s is not None and bracket_z_m_s2 is not None
+        out = kernel.lyapunov_update(self.record, 0, has_terms,
+                                     z8_m_s if has_terms else 0.0,
+                                     bracket_z_m_s2 if has_terms else 0.0,
+                                     float(altitude_m), float(a))
+        return kernel.checked_estimate(out)

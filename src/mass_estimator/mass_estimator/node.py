@@ -164,9 +164,17 @@ class MassEstimatorNode(TickedNode):
         self._wrenches.add(stamp_ns, wrench)
 
     def _hand_over_wrenches(self, stamp_ns: int) -> None:
-        """Give the stage every new command with the odometry of its stamp (None if unknown)."""
-        for command_ns, wrench in self._wrenches.take_all():
-            self.stage.add_wrench(command_ns, wrench, self._odometry.get(command_ns))
+        """Give the stage the commands before this tick with the odometry of their stamps.
+
+        (None if unknown.) A command stamped at or after the tick waits for the
+        next one: it acts over the next period.
+        """
+        for command_ns, wrench in self._wrenches.take_before(stamp_ns):
+            if not self.stage.add_wrench(command_ns, wrench, self._odometry.get(command_ns)):
+                # In the summary only once it happens (lockstep never refuses one).
+                self.counters['refused_wrenches'] = self.stage.refused_wrenches
+                self.throttled.warn('refused_wrench', f'{self.stage.last_refusal} '
+                                    f'(stamp {command_ns} ns): not averaged')
         self._odometry.drop_before(stamp_ns)
 
     # -- estimation ------------------------------------------------------

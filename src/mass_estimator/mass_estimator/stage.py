@@ -17,7 +17,14 @@ Time model (DESIGN.md section 4, step 2)
     over the wrench commands stamped in [t_prev, t_k) (t_prev the previous
     estimator tick): the commands that acted while the velocity changed from
     v_prev to v_k. Each command is paired with the attitude of the odometry
-    of its own tick when known, else with the current odometry's.
+    of its own tick when known, else with the current odometry's. The
+    commands come in stamp order, each at or after the previous estimator
+    tick and before the next one is stepped (the stage keeps their running
+    sum, not the commands); :meth:`EstimatorStage.add_wrench` refuses any
+    other, and says why.
+
+The per-tick math is compiled (:mod:`mass_estimator.kernel`); the stage holds
+the one-row record it steps and turns a refused step into ``ValueError``.
 """
 
 from __future__ import annotations
@@ -26,11 +33,11 @@ from typing import Any, Mapping, NamedTuple, Optional
 
 from quad_common.config import ConfigError, Schedule, VehicleParams
 from quad_common.param_spec import ParamSpec
-from quad_common.rotations import quaternion_to_euler, rotate_body_to_world
 
+from mass_estimator import kernel
 from mass_estimator.config import (EstimatorParameterError, HoverThrustKfParams,
                                    LyapunovMassParams, MassEstimate)
-from mass_estimator.hover_thrust_kf import HoverThrustKalmanFilter, VerticalThrustAverager
+from mass_estimator.hover_thrust_kf import HoverThrustKalmanFilter
 from mass_estimator.lyapunov import LyapunovMassEstimator
 
 __all__ = [
@@ -40,9 +47,7 @@ __all__ = [
     'NODE_NAME',
     'PARAMETERS',
     'StampedWindow',
-    'VerticalState',
     'build_estimator_stage',
-    'vertical_state',
 ]
 
 NODE_NAME = 'mass_estimator'
@@ -116,41 +121,8 @@ class AltitudeTermsSample(NamedTuple):
     z7_m: float
 
 
-class VerticalState(NamedTuple):
-    """What the estimators need of one odometry.
-
-    Attributes
-    ----------
-    altitude_m : float, m, world z
-    vertical_velocity_m_s : float, m/s, world z (the twist is rotated out of
-        ``base_link`` with the pose quaternion)
-    roll_rad, pitch_rad : float, rad, ZYX
-    """
-
-    altitude_m: float
-    vertical_velocity_m_s: float
-    roll_rad: float
-    pitch_rad: float
-
-
-def vertical_state(odometry) -> VerticalState:
-    """Decoded odometry -> altitude, world vertical velocity, roll and pitch.
-
-    Parameters
-    ----------
-    odometry : tuple
-        (position_m (3,) world, quaternion_xyzw (4,) unit, velocity_body_m_s (3,)
-        ``base_link``, body_rates_rad_s (3,)), as
-        ``quad_common.conversions.odometry_from_msg`` returns it.
-    """
-    position, quaternion, velocity_body, _ = odometry
-    roll, pitch, _ = quaternion_to_euler(*quaternion)
-    return VerticalState(position[2], rotate_body_to_world(quaternion, velocity_body)[2],
-                         roll, pitch)
-
-
 class StampedWindow:
-    """Values keyed by stamp (ns) over the last few estimator periods.
+    """Values keyed by stamp (ns) over the last few estimator periods (the node's pairing).
 
     Bounded: beyond ``capacity`` entries the oldest goes (inputs that keep
     arriving while no tick is computed cannot grow it).
@@ -173,15 +145,12 @@ class StampedWindow:
         """The value stored at exactly ``stamp_ns``, else ``default``."""
         return self._items.get(stamp_ns, default)
 
-    def between(self, start_ns: int, end_ns: int) -> list[tuple[int, Any]]:
-        """(stamp, value) with start <= stamp < end, in stamp order."""
-        return sorted(((s, v) for s, v in self._items.items() if start_ns <= s < end_ns),
-                      key=lambda item: item[0])
-
-    def take_all(self) -> list[tuple[int, Any]]:
-        """Every (stamp, value), in stamp order; the window is emptied."""
-        items = sorted(self._items.items(), key=lambda item: item[0])
-        self._items.clear()
+    def take_before(self, stamp_ns: int) -> list[tuple[int, Any]]:
+        """Every (stamp, value) stamped before ``stamp_ns``, in stamp order; they are removed."""
+        items = sorted((item for item in self._items.items() if item[0] < stamp_ns),
+                       key=lambda item: item[0])
+        for stamp, _ in items:
+            del self._items[stamp]
         return items
 
     def drop_before(self, stamp_ns: int) -> None:
@@ -199,47 +168,73 @@ class EstimatorStage:
     method : str
         ``lyapunov`` or ``kalman``.
     estimator : LyapunovMassEstimator or HoverThrustKalmanFilter
+        Its record (parameters and state) becomes the stage's.
     terms_max_age_s : float, s
         ``lyapunov``: terms older than this (relative to the tick) are not
         integrated.
-    window_capacity : int
-        Most wrench commands kept between two estimator ticks.
 
     Attributes
     ----------
-    previous_tick_ns : int or None
-        Stamp of the newest tick stepped.
+    record : ndarray of :data:`~mass_estimator.kernel.ESTIMATOR`, one row
+        What the kernels step (``BatchRun`` copies it).
     stale_terms : int
         How many times terms were refused as too old.
     last_stale_age_s : float or None, s
         Age of the terms refused at the last step (None if none were).
+    refused_wrenches : int
+        Wrench commands :meth:`add_wrench` refused.
+    last_refusal : str or None
+        Why the newest of them was.
     """
 
-    def __init__(self, method: str, estimator, terms_max_age_s: float,
-                 window_capacity: int = 36):
+    def __init__(self, method: str, estimator, terms_max_age_s: float):
         if method not in METHODS:
             raise ValueError(f'method must be one of {", ".join(METHODS)}, got {method!r}')
+        expected = LyapunovMassEstimator if method == 'lyapunov' else HoverThrustKalmanFilter
+        if not isinstance(estimator, expected):
+            raise ValueError(f'method {method!r} needs a {expected.__name__}, '
+                             f'got {type(estimator).__name__}')
         self.method = method
         self.estimator = estimator
+        self.record = estimator.record
         self.terms_max_age_s = float(terms_max_age_s)
-        self.previous_tick_ns: Optional[int] = None
+        self.record['params']['terms_max_age_ns'] = self.terms_max_age_s * 1e9
         self.stale_terms = 0
         self.last_stale_age_s: Optional[float] = None
-        # stamp -> (U1 N, (roll, pitch) rad of the command's own tick, or None)
-        self._commands = StampedWindow(window_capacity)
+        self.refused_wrenches = 0
+        self.last_refusal: Optional[str] = None
+        self._lyapunov = method == 'lyapunov'
+        self._warm()
+
+    def _warm(self) -> None:
+        """Load the kernels now (not inside a deadline), on a scratch copy of the record."""
+        scratch = self.record.copy()
+        if self._lyapunov:
+            kernel.lyapunov_step(scratch, 0, 1, 1.0, True, 0, 0.0, 0.0)
+        else:
+            kernel.estimator_add_wrench(scratch, 0, 0, 0.0, True, 0.0, 0.0, 0.0, 1.0)
+            kernel.kalman_step(scratch, 0, 1, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
 
     @property
     def mass_kg(self) -> float:
-        """Current m_hat, kg."""
-        return self.estimator.mass_kg
+        """The newest good m_hat, kg (held through a refused step)."""
+        return float(self.record['state']['estimate']['mass_kg'][0])
 
-    def add_wrench(self, stamp_ns: int, wrench, odometry=None) -> None:
+    @property
+    def previous_tick_ns(self) -> Optional[int]:
+        """Stamp of the newest tick stepped, ns (None before the first)."""
+        state = self.record['state'][0]
+        return int(state['previous_tick_ns']) if state['has_previous_tick'] else None
+
+    def add_wrench(self, stamp_ns: int, wrench, odometry=None) -> bool:
         """Record the wrench command of one tick (``kalman``; ignored by ``lyapunov``).
 
         Parameters
         ----------
         stamp_ns : int
-            The command's stamp (its tick), ns.
+            The command's stamp (its tick), ns: at or after the previous
+            estimator tick, after the previous command, before the next
+            estimator tick.
         wrench : (4,) sequence
             (U1 N, U2, U3, U4 N m); U1 is used.
         odometry : tuple or None
@@ -247,40 +242,29 @@ class EstimatorStage:
             computed from and applied at); None when it is not known (realtime,
             where stamps of different nodes do not coincide): the odometry of
             the estimator tick is used instead.
+
+        Returns
+        -------
+        bool
+            False if the command was refused (stamped before the previous
+            estimator tick, not after the previous command, or non-finite);
+            counted in ``refused_wrenches``. A command stamped at or after
+            the next estimator tick makes that step fail.
         """
-        if self.method != 'kalman':
-            return
-        attitude = None
-        if odometry is not None:
-            state = vertical_state(odometry)
-            attitude = (state.roll_rad, state.pitch_rad)
-        self._commands.add(stamp_ns, (float(wrench[0]), attitude))
-
-    def _lyapunov_step(self, stamp_ns: int, state: VerticalState,
-                       terms: Optional[tuple]) -> MassEstimate:
-        if terms is not None:
-            terms_stamp_ns, z8_m_s, bracket_z_m_s2, _ = terms
-            if stamp_ns - terms_stamp_ns > self.terms_max_age_s * 1e9:
-                self.stale_terms += 1
-                self.last_stale_age_s = (stamp_ns - terms_stamp_ns) * 1e-9
-                terms = None
-        if terms is None:
-            return self.estimator.update(None, None, state.altitude_m)
-        return self.estimator.update(z8_m_s, bracket_z_m_s2, state.altitude_m)
-
-    def _mean_vertical_thrust(self, stamp_ns: int, state: VerticalState) -> Optional[float]:
-        """Mean U1 cos(phi) cos(theta) of the commands in [t_prev, t_k) (or None)."""
-        previous_ns = self.previous_tick_ns
-        mean = None
-        if previous_ns is not None:
-            averager = VerticalThrustAverager()
-            for _, (thrust_n, attitude) in self._commands.between(previous_ns, stamp_ns):
-                roll, pitch = attitude if attitude is not None else (state.roll_rad,
-                                                                     state.pitch_rad)
-                averager.add(thrust_n, roll, pitch)
-            mean = averager.take_mean()
-        self._commands.drop_before(stamp_ns)
-        return mean
+        if self._lyapunov:
+            return True
+        if odometry is None:
+            status = kernel.estimator_add_wrench(self.record, 0, stamp_ns, float(wrench[0]), False,
+                                                 0.0, 0.0, 0.0, 1.0)
+        else:
+            qx, qy, qz, qw = odometry[1]
+            status = kernel.estimator_add_wrench(self.record, 0, stamp_ns, float(wrench[0]), True,
+                                                 qx, qy, qz, qw)
+        if status:
+            self.refused_wrenches += 1
+            self.last_refusal = kernel.STATUS_MESSAGES[status]
+            return False
+        return True
 
     def step(self, stamp_ns: int, odometry, altitude_terms: Optional[tuple]) -> MassEstimate:
         """m_hat of one due tick.
@@ -290,7 +274,10 @@ class EstimatorStage:
         stamp_ns : int
             t_k, ns.
         odometry : tuple
-            The decoded odometry of tick k (see :func:`vertical_state`).
+            The decoded odometry of tick k: (position_m (3,) world,
+            quaternion_xyzw (4,), velocity_body_m_s (3,) ``base_link``,
+            body_rates_rad_s (3,)), as ``quad_common.conversions.odometry_from_msg``
+            returns it.
         altitude_terms : tuple or None
             ``lyapunov``: (stamp_ns, z8_m_s, bracket_z_m_s2, z7_m) of the
             position controller's previous due tick (an
@@ -300,17 +287,31 @@ class EstimatorStage:
         Returns
         -------
         MassEstimate
+
+        Raises
+        ------
+        ValueError
+            The kernel refused the step (a non-finite value, or a wrench
+            command not before this tick); the estimate is held.
         """
-        state = vertical_state(odometry)
-        self.last_stale_age_s = None
-        if self.method == 'lyapunov':
-            estimate = self._lyapunov_step(stamp_ns, state, altitude_terms)
+        position, quaternion, velocity, _ = odometry
+        if self._lyapunov:
+            if altitude_terms is None:
+                out = kernel.lyapunov_step(self.record, 0, stamp_ns, position[2], False, 0,
+                                           0.0, 0.0)
+            else:
+                terms_ns, z8_m_s, bracket_z_m_s2, _ = altitude_terms
+                out = kernel.lyapunov_step(self.record, 0, stamp_ns, position[2], True,
+                                           terms_ns, z8_m_s, bracket_z_m_s2)
+            if out[5] >= 0:
+                self.stale_terms += 1
+                self.last_stale_age_s = out[5] * 1e-9
+            else:
+                self.last_stale_age_s = None
         else:
-            estimate = self.estimator.update(state.vertical_velocity_m_s,
-                                             self._mean_vertical_thrust(stamp_ns, state),
-                                             state.altitude_m)
-        self.previous_tick_ns = stamp_ns
-        return estimate
+            out = kernel.kalman_step(self.record, 0, stamp_ns, position[2], *quaternion,
+                                     *velocity)
+        return kernel.checked_estimate(out)
 
 
 # -- building -------------------------------------------------------------------
@@ -373,5 +374,4 @@ def build_estimator_stage(values: Mapping[str, Any], vehicle: VehicleParams,
     else:
         estimator = HoverThrustKalmanFilter.from_vehicle(vehicle, kalman_params,
                                                          initial_mass_kg, dt_s)
-    return EstimatorStage(values['method'], estimator, terms_max_age_s,
-                          window_capacity=4 * every + 16)
+    return EstimatorStage(values['method'], estimator, terms_max_age_s)

@@ -1,10 +1,10 @@
 """A core that fails mid-flight does not take the node with it.
 
-The estimator core refuses a non-finite update with ``ValueError`` (its
-state unchanged); the node must hold the last good m_hat, flag it invalid,
-count a ``core_fault`` and go on: the next good tick estimates again. The
-node is built in this process (on a leased domain) and its tick is called
-directly, with one update of the core made to fail as a NaN would make it.
+The estimator kernel refuses a step with a non-finite input or state (a
+nonzero status, its state and estimate as they were), and the stage raises
+``ValueError``; the node must hold the last good m_hat, flag it invalid,
+count a ``core_fault`` and go on. The node is built in this process (on a
+leased domain) and its tick is called directly.
 """
 
 import math
@@ -16,32 +16,52 @@ from quad_common.config import load_vehicle
 from mass_estimator.node import MassEstimatorNode
 
 HOVER = ((0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+G = load_vehicle().gravity_m_s2
 
 
-def test_a_failing_estimator_update_holds_the_last_good_estimate(lease):
+def _node():
+    node = MassEstimatorNode()
+    published, valid = [], []
+    node.pub_mass.publish = lambda msg: published.append(msg.inertia.m)
+    node.pub_status.publish = lambda msg: valid.append(msg.vector.x)
+    return node, published, valid
+
+
+def test_a_refused_estimator_step_holds_the_last_good_estimate(lease):
     rclpy.init(domain_id=lease.domain_id)
     try:
-        node = MassEstimatorNode()
-        published = []
-        node.pub_mass.publish = lambda msg: published.append(msg.inertia.m)
-        estimator = node.stage.estimator
-        good_update = estimator.update
-        g = load_vehicle().gravity_m_s2
-        terms = (0, 0.5, g, 0.0)         # z8 > 0 at hover: m_hat climbs
+        node, published, valid = _node()
+        terms = (0, 0.5, G, 0.0)         # z8 > 0 at hover: m_hat climbs
         node.on_tick(5, 10_000_000, (HOVER, terms))
         node.on_tick(10, 20_000_000, (HOVER, (10_000_000, *terms[1:])))
         assert published[1] > published[0]
-
-        def nan_update(z8_m_s, bracket_z_m_s2, altitude_m, mass_rate_kg_s=None):
-            return good_update(math.nan, bracket_z_m_s2, altitude_m, mass_rate_kg_s)
-        estimator.update = nan_update
-        node.on_tick(15, 30_000_000, (HOVER, (20_000_000, *terms[1:])))
+        # A NaN z8 (as an overflowing controller would send): the kernel refuses it.
+        node.on_tick(15, 30_000_000, (HOVER, (20_000_000, math.nan, G, 0.0)))
         assert published[2] == published[1]              # held
+        assert valid[2] == 0.0                            # flagged invalid
         assert node.counters['core_faults'] == 1
-        estimator.update = good_update
         node.on_tick(20, 40_000_000, (HOVER, (30_000_000, *terms[1:])))
         assert published[3] > published[2]               # estimating again
         assert node.summary()['core_faults'] == 1
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def test_a_nan_in_the_estimator_state_mid_flight_is_held_and_counted(lease):
+    rclpy.init(domain_id=lease.domain_id)
+    try:
+        node, published, valid = _node()
+        terms = (0, 0.5, G, 0.0)
+        node.on_tick(5, 10_000_000, (HOVER, terms))
+        node.on_tick(10, 20_000_000, (HOVER, (10_000_000, *terms[1:])))
+        node.stage.record['state']['lyapunov']['mass_kg'] = math.nan
+        for k in range(3):
+            stamp = 30_000_000 + k * 10_000_000
+            node.on_tick(15 + 5 * k, stamp, (HOVER, (stamp - 10_000_000, *terms[1:])))
+        assert published[2:] == [published[1]] * 3       # the last good m_hat, finite
+        assert valid[2:] == [0.0] * 3
+        assert node.summary()['core_faults'] == 3
         node.destroy_node()
     finally:
         rclpy.try_shutdown()

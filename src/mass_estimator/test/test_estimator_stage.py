@@ -5,17 +5,18 @@ Pure tests (no ROS): the stage is what the node and the offline engine both run.
 
 import math
 
+import numpy as np
 import pytest
 
 from quad_common.config import ConfigError, load_schedule, load_vehicle
 from quad_common.param_spec import resolve
-from quad_common.rotations import euler_to_quaternion, unit_quaternion
+from quad_common.rotations import euler_to_quaternion, rotate_body_to_world, unit_quaternion
 
 from mass_estimator.config import HoverThrustKfParams, LyapunovMassParams
 from mass_estimator.hover_thrust_kf import HoverThrustKalmanFilter
 from mass_estimator.lyapunov import LyapunovMassEstimator
 from mass_estimator.stage import (NODE_NAME, PARAMETERS, AltitudeTermsSample,
-                                  build_estimator_stage, vertical_state)
+                                  build_estimator_stage)
 
 SCHEDULE = load_schedule()
 VEHICLE = load_vehicle()
@@ -67,13 +68,19 @@ def test_bad_parameter_values_raise_naming_the_parameter(overrides, name, detail
     assert detail in str(info.value)
 
 
-def test_vertical_state_rotates_the_body_twist_into_world():
+def world_vz(odom):
+    """World vertical velocity of a decoded odometry."""
+    return rotate_body_to_world(odom[1], odom[2])[2]
+
+
+def test_kalman_rotates_the_body_twist_into_world():
+    stage = make_stage(method='kalman')
     quaternion = unit_quaternion(euler_to_quaternion(0.0, 0.5, 0.0))
-    state = vertical_state(((1.0, 2.0, 3.0), quaternion, (1.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
-    assert state.altitude_m == 3.0
+    stage.step(t(0), ((1.0, 2.0, 3.0), quaternion, (1.0, 0.0, 0.0), (0.0, 0.0, 0.0)), None)
+    kalman = stage.record['state']['kalman'][0]
+    assert kalman['previous_altitude_m'] == 3.0
     # Nose down by pitch 0.5 rad (FLU): body +x points partly down.
-    assert state.vertical_velocity_m_s == pytest.approx(-math.sin(0.5), abs=1e-12)
-    assert (state.roll_rad, state.pitch_rad) == pytest.approx((0.0, 0.5), abs=1e-12)
+    assert kalman['previous_velocity_m_s'] == pytest.approx(-math.sin(0.5), abs=1e-12)
 
 
 # -- lyapunov -------------------------------------------------------------------
@@ -82,18 +89,19 @@ def test_lyapunov_stage_is_the_core_update_with_the_previous_controller_terms():
     core = LyapunovMassEstimator.from_vehicle(VEHICLE, LyapunovMassParams(),
                                               VEHICLE.airframe_mass_kg, DT_S)
     # Tick 0: no controller terms yet: m_hat only follows the known rate (0).
-    assert stage.step(t(0), odometry(), None) == core.update(None, None, 1.0)
+    # (np.testing.assert_equal: the NaN std of each is equal to the other's.)
+    np.testing.assert_equal(stage.step(t(0), odometry(), None), core.update(None, None, 1.0))
     assert stage.mass_kg == VEHICLE.airframe_mass_kg
     for i, k in enumerate(range(EVERY, 20 * EVERY, EVERY)):
         terms = AltitudeTermsSample(t(k - POSITION_EVERY), 0.3 + 0.01 * i, G + 0.5, 0.1)
         estimate = stage.step(t(k), odometry(), terms)
-        assert estimate == core.update(terms.z8_m_s, terms.bracket_z_m_s2, 1.0)
+        np.testing.assert_equal(estimate, core.update(terms.z8_m_s, terms.bracket_z_m_s2, 1.0))
         assert stage.last_stale_age_s is None
     assert stage.mass_kg > VEHICLE.airframe_mass_kg + 0.5   # z8 B_z > 0: m_hat grows
     # A plain tuple is as good as the sample type (the offline engine passes one).
     k = 20 * EVERY
     plain = (t(k - POSITION_EVERY), 0.2, G, 0.0)
-    assert stage.step(t(k), odometry(), plain) == core.update(0.2, G, 1.0)
+    np.testing.assert_equal(stage.step(t(k), odometry(), plain), core.update(0.2, G, 1.0))
 
 
 def test_lyapunov_refuses_terms_older_than_the_limit():
@@ -130,18 +138,18 @@ def test_kalman_mean_thrust_is_over_the_commands_in_the_previous_period_with_the
     for i, (thrust_n, attitude) in enumerate(zip(thrusts, attitudes)):
         odom = None if attitude is None else odometry(1.0, 0.0, *attitude)
         stage.add_wrench(t(i), (thrust_n, 0.1, 0.2, 0.3), odom)
-    # A command stamped before the previous tick is outside the window.
-    stage.add_wrench(t(0) - 1, (1000.0, 0.0, 0.0, 0.0), None)
-    # The command of the estimator tick itself belongs to the next period.
-    stage.add_wrench(t(EVERY), (1000.0, 0.0, 0.0, 0.0), None)
+    # A command stamped before the previous tick is outside the period: refused.
+    assert not stage.add_wrench(t(0) - 1, (1000.0, 0.0, 0.0, 0.0), None)
+    assert stage.refused_wrenches == 1
     current = (0.02, -0.03)              # attitude of tick 5: used for the unpaired command
-    mean = sum(u * math.cos(a[0]) * math.cos(a[1])
-               for u, a in zip(thrusts, attitudes[:-1] + [current])) / len(thrusts)
+    paired = sum(u * math.cos(a[0]) * math.cos(a[1]) for u, a in zip(thrusts, attitudes[:-1]))
+    mean = (paired + thrusts[-1] * math.cos(current[0]) * math.cos(current[1])) / len(thrusts)
     vz1 = (mean / true_mass_kg - G) * DT_S
-    estimate = stage.step(t(EVERY), odometry(1.0 + 0.5 * vz1 * DT_S, vz1, *current), None)
-    state = vertical_state(odometry(1.0 + 0.5 * vz1 * DT_S, vz1, *current))
-    expected = core.update(state.vertical_velocity_m_s, mean, state.altitude_m)
-    assert estimate == expected                               # the same arithmetic
+    odom = odometry(1.0 + 0.5 * vz1 * DT_S, vz1, *current)
+    estimate = stage.step(t(EVERY), odom, None)
+    expected = core.update(world_vz(odom), mean, odom[0][2])
+    # The same arithmetic (the attitudes go through the odometry's quaternion).
+    assert estimate == pytest.approx(expected, rel=1e-14)
     assert core.status.fused                                  # it learnt from this period
     assert estimate.mass_kg > VEHICLE.airframe_mass_kg + 0.1  # toward 20 kg
 
@@ -152,3 +160,39 @@ def test_kalman_learns_nothing_without_commands_in_the_period():
     estimate = stage.step(t(EVERY), odometry(1.0, -0.1), None)
     assert estimate.mass_kg == VEHICLE.airframe_mass_kg
     assert stage.estimator.status.learning is False
+
+
+def test_kalman_refuses_commands_out_of_stamp_order_or_of_the_period():
+    stage = make_stage(method='kalman')
+    stage.step(t(0), odometry(), None)
+    assert stage.add_wrench(t(1), (200.0, 0.0, 0.0, 0.0), odometry())
+    assert not stage.add_wrench(t(1), (300.0, 0.0, 0.0, 0.0), odometry())    # repeated
+    assert not stage.add_wrench(t(0) + 1, (300.0, 0.0, 0.0, 0.0), odometry())    # older
+    assert stage.refused_wrenches == 2
+    assert 'not after the previous one' in stage.last_refusal
+    # The command of the estimator tick itself belongs to the next period: a
+    # caller that hands it over early makes the step fail, and the estimate is held.
+    assert stage.add_wrench(t(EVERY), (200.0, 0.0, 0.0, 0.0), odometry())
+    before = stage.mass_kg
+    with pytest.raises(ValueError, match='at or after the estimator step'):
+        stage.step(t(EVERY), odometry(), None)
+    assert stage.mass_kg == before
+    # Its commands are dropped with the refused step; the next step learns nothing
+    # (no whole period behind it) and the one after learns again.
+    stage.add_wrench(t(EVERY + 1), (300.0, 0.0, 0.0, 0.0), odometry())
+    stage.step(t(2 * EVERY), odometry(), None)
+    assert not stage.estimator.status.learning
+    stage.add_wrench(t(2 * EVERY + 1), (300.0, 0.0, 0.0, 0.0), odometry())
+    stage.step(t(3 * EVERY), odometry(), None)
+    assert stage.estimator.status.learning
+
+
+def test_a_non_finite_state_is_refused_and_the_estimate_held():
+    for method, field in (('lyapunov', 'mass_kg'), ('kalman', 'variance')):
+        stage = make_stage(method=method)
+        stage.step(t(0), odometry(), None)
+        held = stage.mass_kg
+        stage.record['state'][method][field] = math.nan
+        with pytest.raises(ValueError, match='estimator state'):
+            stage.step(t(EVERY), odometry(), (t(0), 0.1, G, 0.0))
+        assert stage.mass_kg == held

@@ -8,6 +8,7 @@ estimators, ideal motors and rotor lag, one vehicle at a time and mixed in one
 batch.
 """
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -117,6 +118,17 @@ def test_runs_repeat_and_leave_their_objects_untouched(vehicle):
     np.testing.assert_array_equal(first.rows[0], first.rows[1])
     # The OfflineRun was only packed: it still flies its own, identical flight.
     assert_same_flight(first.rows[0], run.run())
+
+
+def test_a_refused_estimator_step_makes_that_vehicle_s_rows_nan(vehicle):
+    scenario = load_scenario('constant_mass', vehicle)
+    runs = [OfflineRun(scenario, 'fo_ib', duration_s=1.0, vehicle=vehicle) for _ in range(2)]
+    # A NaN in the first vehicle's estimator state (the batch copies the stage's record).
+    runs[0].stages.estimator.record['state']['lyapunov']['mass_kg'] = math.nan
+    flown = BatchRun(runs).run()
+    assert np.isnan(flown.rows[0]).all()           # refused at tick 0: NaN from there on
+    assert np.isfinite(flown.rows[1, :, :14]).all()
+    assert_same_flight(flown.rows[1], runs[1].run())
 
 
 def test_what_the_batch_cannot_fly_is_refused_by_name(vehicle):

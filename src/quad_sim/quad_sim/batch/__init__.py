@@ -13,8 +13,9 @@ engine's objects, tick for tick and float for float, and lives beside it
   :class:`~fo_attitude_controller.stage.AttitudeStage`;
 * :mod:`ib_position_controller.kernel`:
   :class:`~ib_position_controller.stage.PositionStage`;
-* :mod:`mass_estimator.kernel`: :class:`~mass_estimator.stage.EstimatorStage`
-  (Lyapunov law and Kalman filter);
+* :mod:`mass_estimator.kernel`: the Lyapunov law and the Kalman filter
+  themselves, which :class:`~mass_estimator.stage.EstimatorStage` runs too
+  (the batch copies each stage's record);
 * :mod:`quad_common.kernel_math`: the rotations they share.
 
 :mod:`.engine` packs the objects of :class:`~quad_sim.engine.OfflineRun`

@@ -171,10 +171,9 @@ def _pack(run: OfflineRun) -> tuple:
     attitude = attitude_kernel.pack_attitude(run.stages.attitude)
     position = position_kernel.pack_position(run.stages.position)
     if run.stages.estimator is None:
-        estimator = (np.zeros(estimator_kernel.ESTIMATOR_PARAMS_SIZE),
-                     np.zeros(estimator_kernel.ESTIMATOR_STATE_SIZE), False)
+        estimator = (estimator_kernel.new_records(1), False)
     else:
-        estimator = estimator_kernel.pack_estimator(run.stages.estimator) + (True,)
+        estimator = (run.stages.estimator.record, True)
     return plant, events, attitude, position, estimator
 
 
@@ -202,8 +201,10 @@ def _stack(packs) -> list:
     arrays += [attitude_kernel.stack_rows([a[0] for a in attitudes]),
                attitude_kernel.stack_rows([a[1] for a in attitudes])]
     arrays += list(position_kernel.stack_positions(positions))
-    arrays += [np.stack([e[0] for e in estimators]), np.stack([e[1] for e in estimators]),
-               np.array([e[2] for e in estimators])]
+    records = estimator_kernel.new_records(len(estimators))
+    for i, (record, _) in enumerate(estimators):
+        records[i] = record[0]
+    arrays += [records, np.array([has for _, has in estimators])]
     return arrays
 
 
@@ -234,15 +235,24 @@ def _record(row, plant_params, plant_state, plant_istate, mass_estimate, wrench,
 
 
 @numba.njit(cache=True)
+def _fail(rows, i, tick, record):
+    """Vehicle ``i``'s rows from ``tick`` on are NaN (a core refused a step)."""
+    if record:
+        rows[i, tick:, :] = np.nan
+    else:
+        rows[i, 0, :] = np.nan
+
+
+@numba.njit(cache=True)
 def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
          attitude_params, attitude_state, position_params, position_state, setpoint_ns,
-         setpoint_values, trajectory_points, estimator_params, estimator_state,
-         has_estimator, rows, last_tick, tick_ns, position_every, estimator_every,
-         gravity_m_s2, record):
+         setpoint_values, trajectory_points, estimators, has_estimator, rows, last_tick,
+         tick_ns, position_every, estimator_every, gravity_m_s2, record):
     """Every vehicle's whole flight, the loop of ``OfflineRun.run`` (see the module doc).
 
     The vehicles are independent, so each flies all its ticks before the next
-    (its rows stay in cache).
+    (its rows stay in cache). A vehicle whose estimator refuses a step records
+    NaN rows from that tick on.
     """
     odom = np.empty(13)
     out = np.empty(position_kernel.POSITION_OUT_SIZE)
@@ -255,7 +265,6 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
         ap, ast = attitude_params[i], attitude_state[i]
         qp, qs, qn, qv, qt = (position_params[i], position_state[i], setpoint_ns[i],
                               setpoint_values[i], trajectory_points[i])
-        ep, est = estimator_params[i], estimator_state[i]
         wrench[:] = 0.0
         reference[:] = np.nan
         d_hat[:] = 0.0
@@ -272,8 +281,11 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
                         reference, d_hat)
                 break
             if has_estimator[i] and tick % estimator_every == 0:
-                mass_estimate = estimator_kernel.estimator_step(
-                    ep, est, stamp_ns, odom, has_terms, terms_stamp, z8, bracket)
+                if estimator_kernel.estimator_step(estimators, i, stamp_ns, odom, has_terms,
+                                                   terms_stamp, z8, bracket) != 0:
+                    _fail(rows, i, tick, record)
+                    break
+                mass_estimate = estimators[i].state.estimate.mass_kg
                 has_mass = True
                 attitude_kernel.set_hover_thrust(ap, ast, mass_estimate * gravity_m_s2[i])
             if tick % position_every == 0:
@@ -294,8 +306,11 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
             attitude_kernel.attitude_step(ap, ast, stamp_ns, odom, has_sp, sp_stamp, sp_roll,
                                           sp_pitch, sp_yaw, has_sp, sp_stamp, thrust_sp,
                                           wrench)
-            if has_estimator[i]:
-                estimator_kernel.estimator_add_wrench(ep, est, stamp_ns, wrench[0], odom)
+            if has_estimator[i] and estimator_kernel.estimator_add_wrench(
+                    estimators, i, stamp_ns, wrench[0], True, odom[3], odom[4], odom[5],
+                    odom[6]) != 0:
+                _fail(rows, i, tick, record)
+                break
             if record:
                 _record(rows[i, tick], pp, ps, pi, mass_estimate, wrench, reference, d_hat)
             plant_kernel.end_tick(pp, ps, pi, wrench[0], wrench[1], wrench[2], wrench[3])
