@@ -59,7 +59,7 @@ from mass_estimator import kernel
 from mass_estimator.config import (HoverThrustKfParams, MassBounds, MassEstimate,
                                    checked_initial_mass_kg, checked_period_s)
 
-__all__ = ['HoverThrustKalmanFilter', 'KfStatus', 'VerticalThrustAverager', 'kalman_record']
+__all__ = ['HoverThrustKalmanFilter', 'KfStatus', 'VerticalThrustAverager']
 
 
 class VerticalThrustAverager:
@@ -121,42 +121,6 @@ class KfStatus(NamedTuple):
                    int(s['fused_count']), int(s['rejected_count']))
 
 
-def kalman_record(params: HoverThrustKfParams | None = None, bounds: MassBounds | None = None,
-                  initial_mass_kg: float | None = None, gravity_m_s2: float = 9.81,
-                  dt_s: float = 0.01) -> np.ndarray:
-    """One :data:`~mass_estimator.kernel.ESTIMATOR` row running the filter.
-
-    Parameters as :class:`HoverThrustKalmanFilter`'s (validated here).
-    """
-    p = (params or HoverThrustKfParams()).validate()
-    bounds = (bounds or MassBounds()).validate()
-    dt_s = checked_period_s(dt_s)
-    if not (math.isfinite(gravity_m_s2) and gravity_m_s2 > 0.0):
-        raise ValueError(f'gravity_m_s2 must be > 0, got {gravity_m_s2!r}')
-    initial = checked_initial_mass_kg(initial_mass_kg, bounds)
-    record = kernel.new_records(1)
-    kernel.fill_section(record['params'], method=kernel.METHOD_KALMAN, dt_s=dt_s)
-    kernel.fill_section(
-        record['params']['kalman'],
-        inv_mass_min=1.0 / bounds.mass_max_kg, inv_mass_max=1.0 / bounds.mass_min_kg,
-        variance_max=p.initial_std_inv_kg ** 2,
-        process_variance=p.process_noise_inv_kg_sqrt_s ** 2 * dt_s,
-        measurement_variance=p.accel_noise_std_m_s2 ** 2,
-        gate_squared=p.innovation_gate_sigma ** 2,
-        offset_alpha=dt_s / (p.offset_filter_tau_s + dt_s),
-        offset_ratio_threshold=p.offset_ratio_threshold, variance_boost=p.variance_boost,
-        thrust_floor_n=p.min_thrust_fraction * bounds.mass_min_kg * gravity_m_s2,
-        learn_altitude_m=p.ground_altitude_m + p.ground_clearance_m,
-        gravity_m_s2=gravity_m_s2, vertical_drag_n_s_m=p.vertical_drag_n_s_m,
-        valid_rel_std=p.valid_rel_std)
-    x = 1.0 / initial
-    variance = p.initial_std_inv_kg ** 2
-    kernel.fill_section(record['state']['kalman'], inv_mass=x, variance=variance)
-    kernel.fill_section(record['state']['estimate'], mass_kg=1.0 / x, valid=False,
-                        std_kg=math.sqrt(variance) / (x * x), rate_kg_s=0.0)
-    return record
-
-
 class HoverThrustKalmanFilter:
     """One-state Kalman filter on 1/m with gating and offset boost: a view of its record.
 
@@ -175,19 +139,38 @@ class HoverThrustKalmanFilter:
 
     Attributes
     ----------
-    record : ndarray of ESTIMATOR, one row
+    record : ndarray of :data:`~mass_estimator.kernel.ESTIMATOR`, one row
         Parameters and state, stepped by the kernels.
     """
 
     def __init__(self, params: HoverThrustKfParams | None = None,
                  bounds: MassBounds | None = None, initial_mass_kg: float | None = None,
                  gravity_m_s2: float = 9.81, dt_s: float = 0.01):
-        self.params = (params or HoverThrustKfParams()).validate()
-        self.bounds = (bounds or MassBounds()).validate()
-        self.record = kalman_record(self.params, self.bounds, initial_mass_kg, gravity_m_s2,
-                                    dt_s)
-        self.dt_s = float(dt_s)
+        self.params = p = (params or HoverThrustKfParams()).validate()
+        self.bounds = bounds = (bounds or MassBounds()).validate()
+        self.dt_s = dt_s = checked_period_s(dt_s)
+        if not (math.isfinite(gravity_m_s2) and gravity_m_s2 > 0.0):
+            raise ValueError(f'gravity_m_s2 must be > 0, got {gravity_m_s2!r}')
         self.gravity_m_s2 = float(gravity_m_s2)
+        x = 1.0 / checked_initial_mass_kg(initial_mass_kg, bounds)
+        variance = p.initial_std_inv_kg ** 2
+        self.record = record = kernel.new_records(1)
+        kernel.fill_section(record['params'], method=kernel.METHOD_KALMAN, dt_s=dt_s)
+        kernel.fill_section(
+            record['params']['kalman'],
+            inv_mass_min=1.0 / bounds.mass_max_kg, inv_mass_max=1.0 / bounds.mass_min_kg,
+            variance_max=variance, process_variance=p.process_noise_inv_kg_sqrt_s ** 2 * dt_s,
+            measurement_variance=p.accel_noise_std_m_s2 ** 2,
+            gate_squared=p.innovation_gate_sigma ** 2,
+            offset_alpha=dt_s / (p.offset_filter_tau_s + dt_s),
+            offset_ratio_threshold=p.offset_ratio_threshold, variance_boost=p.variance_boost,
+            thrust_floor_n=p.min_thrust_fraction * bounds.mass_min_kg * gravity_m_s2,
+            learn_altitude_m=p.ground_altitude_m + p.ground_clearance_m,
+            gravity_m_s2=gravity_m_s2, vertical_drag_n_s_m=p.vertical_drag_n_s_m,
+            valid_rel_std=p.valid_rel_std)
+        kernel.fill_section(record['state']['kalman'], inv_mass=x, variance=variance)
+        kernel.fill_section(record['state']['estimate'], mass_kg=1.0 / x, valid=False,
+                            std_kg=math.sqrt(variance) / (x * x), rate_kg_s=0.0)
 
     @classmethod
     def from_vehicle(cls, vehicle, params: HoverThrustKfParams | None = None,
@@ -211,10 +194,6 @@ class HoverThrustKalmanFilter:
     def status(self) -> KfStatus:
         """Diagnostics of the last step."""
         return KfStatus.of(self.record)
-
-    def estimate(self) -> MassEstimate:
-        """The current output without stepping."""
-        return kernel.estimate_of(self.record)
 
     def update(self, vertical_velocity_m_s: float, vertical_thrust_n: float | None,
                altitude_m: float) -> MassEstimate:

@@ -23,7 +23,8 @@ known, with the attitude of the next estimator tick), in increasing stamp
 order, all within [previous step, this step).
 
 Failures return a status (``STATUS_*``, 0 for success) and raise nothing: a
-refused step leaves the estimate and the filter state as they were.
+refused step leaves the estimate and what the estimator has learnt (m_hat,
+or x, P and the offset filter) as they were.
 """
 
 from __future__ import annotations
@@ -46,13 +47,11 @@ __all__ = [
     'THRUST_WINDOW',
     'checked_estimate',
     'estimator_add_wrench',
-    'estimate_of',
     'estimator_step',
     'fill_section',
     'kalman_step',
     'kalman_update',
     'lyapunov_step',
-    'lyapunov_update',
     'new_records',
     'vertical_thrust_add',
     'vertical_thrust_take_mean',
@@ -185,13 +184,6 @@ def fill_section(section: np.ndarray, **values) -> None:
         section[name] = value
 
 
-def estimate_of(record: np.ndarray) -> MassEstimate:
-    """The newest good output held in a one-row record."""
-    out = record['state']['estimate'][0]
-    return MassEstimate(float(out['mass_kg']), bool(out['valid']), float(out['std_kg']),
-                        float(out['rate_kg_s']))
-
-
 def checked_estimate(out: tuple) -> MassEstimate:
     """The estimate of a kernel's (status, mass_kg, valid, std_kg, rate_kg_s, ...) output.
 
@@ -247,27 +239,9 @@ def _output(status, out, stale_age_ns):
 
 
 @njit(cache=True)
-def lyapunov_update(est, i, has_terms, z8_m_s, bracket_z_m_s2, altitude_m, known_mass_rate_kg_s):
-    """Eq. (34) for one period with explicit terms and known rate a (the law alone).
-
-    Returns
-    -------
-    (status, mass_kg, valid, std_kg, rate_kg_s, -1)
-        The estimate after the step (the held one if the step was refused).
-    """
-    e = est[i]
-    p, s = e.params, e.state
-    status = _lyapunov_update(p.lyapunov, s.lyapunov, p.dt_s, has_terms, z8_m_s,
-                              bracket_z_m_s2, altitude_m, known_mass_rate_kg_s)
-    if status == STATUS_OK:
-        _lyapunov_estimate(p.lyapunov, s.lyapunov, s.estimate)
-    return _output(status, s.estimate, -1)
-
-
-@njit(cache=True)
 def lyapunov_step(est, i, stamp_ns, altitude_m, has_terms, terms_stamp_ns, z8_m_s,
-                  bracket_z_m_s2):
-    """One due tick of the ``lyapunov`` stage.
+                  bracket_z_m_s2, known_mass_rate_kg_s):
+    """One due tick of the ``lyapunov`` stage: Eq. (34) for one period.
 
     Parameters
     ----------
@@ -285,6 +259,8 @@ def lyapunov_step(est, i, stamp_ns, altitude_m, has_terms, terms_stamp_ns, z8_m_
         integrated (m_hat then follows the known rate only).
     z8_m_s, bracket_z_m_s2 : float
         z8 and B_z of Eq. (32) of that tick.
+    known_mass_rate_kg_s : float
+        a of Eq. (33) for this period, kg/s (the stage: the configured one).
 
     Returns
     -------
@@ -298,7 +274,7 @@ def lyapunov_step(est, i, stamp_ns, altitude_m, has_terms, terms_stamp_ns, z8_m_
         stale_age_ns = stamp_ns - terms_stamp_ns
         has_terms = False
     status = _lyapunov_update(p.lyapunov, s.lyapunov, p.dt_s, has_terms, z8_m_s,
-                              bracket_z_m_s2, altitude_m, p.lyapunov.known_mass_rate_kg_s)
+                              bracket_z_m_s2, altitude_m, known_mass_rate_kg_s)
     if status == STATUS_OK:
         _lyapunov_estimate(p.lyapunov, s.lyapunov, s.estimate)
     s.has_previous_tick = True
@@ -547,5 +523,5 @@ def estimator_step(est, i, stamp_ns, odom13, has_terms, terms_stamp_ns, z8_m_s,
                           odom13[6], odom13[7], odom13[8], odom13[9])
     else:
         out = lyapunov_step(est, i, stamp_ns, odom13[2], has_terms, terms_stamp_ns, z8_m_s,
-                            bracket_z_m_s2)
+                            bracket_z_m_s2, est[i].params.lyapunov.known_mass_rate_kg_s)
     return out[0]

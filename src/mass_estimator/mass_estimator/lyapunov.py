@@ -61,48 +61,20 @@ the controller's thrust saturates it is not, and m_hat keeps integrating
 z8 B_z; the projection onto the mass range bounds that wind-up (the contract
 topic carries only z7, z8, B_z, no saturation flag).
 
-The step is compiled (:func:`mass_estimator.kernel.lyapunov_update`, which
-the stage's :func:`~mass_estimator.kernel.lyapunov_step` and the batch
-engine run); this module configures its record and gives the law alone a
-Python face.
+The step is compiled (:func:`mass_estimator.kernel.lyapunov_step`, which
+the stage and the batch engine run); this module configures its record and
+gives the law alone a Python face.
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from mass_estimator import kernel
 from mass_estimator.config import (LyapunovMassParams, MassBounds, MassEstimate,
                                    checked_initial_mass_kg, checked_period_s)
 
-__all__ = ['LyapunovMassEstimator', 'lyapunov_record']
-
-
-def lyapunov_record(params: LyapunovMassParams | None = None, bounds: MassBounds | None = None,
-                    initial_mass_kg: float | None = None, dt_s: float = 0.01) -> np.ndarray:
-    """One :data:`~mass_estimator.kernel.ESTIMATOR` row running Eq. (34).
-
-    Parameters as :class:`LyapunovMassEstimator`'s (validated here).
-    """
-    params = (params or LyapunovMassParams()).validate()
-    bounds = (bounds or MassBounds()).validate()
-    dt_s = checked_period_s(dt_s)
-    initial = checked_initial_mass_kg(initial_mass_kg, bounds)
-    record = kernel.new_records(1)
-    kernel.fill_section(record['params'], method=kernel.METHOD_LYAPUNOV, dt_s=dt_s)
-    lyapunov = record['params']['lyapunov']
-    kernel.fill_section(lyapunov, mass_min_kg=bounds.mass_min_kg, mass_max_kg=bounds.mass_max_kg,
-                        gamma=params.gamma, known_mass_rate_kg_s=params.known_mass_rate_kg_s,
-                        rate_alpha=dt_s / (params.rate_filter_tau_s + dt_s),
-                        airborne_altitude_m=params.airborne_altitude_m,
-                        settle_time_s=params.settle_time_s,
-                        settled_rate_kg_s=params.settled_rate_kg_s)
-    record['state']['lyapunov']['mass_kg'] = initial
-    kernel.fill_section(record['state']['estimate'], mass_kg=initial, valid=False,
-                        std_kg=math.nan, rate_kg_s=0.0)
-    return record
+__all__ = ['LyapunovMassEstimator']
 
 
 class LyapunovMassEstimator:
@@ -121,17 +93,28 @@ class LyapunovMassEstimator:
 
     Attributes
     ----------
-    record : ndarray of ESTIMATOR, one row
+    record : ndarray of :data:`~mass_estimator.kernel.ESTIMATOR`, one row
         Parameters and state, stepped by the kernels.
     """
 
     def __init__(self, params: LyapunovMassParams | None = None,
                  bounds: MassBounds | None = None,
                  initial_mass_kg: float | None = None, dt_s: float = 0.01):
-        self.params = (params or LyapunovMassParams()).validate()
-        self.bounds = (bounds or MassBounds()).validate()
-        self.record = lyapunov_record(self.params, self.bounds, initial_mass_kg, dt_s)
-        self.dt_s = float(dt_s)
+        self.params = p = (params or LyapunovMassParams()).validate()
+        self.bounds = bounds = (bounds or MassBounds()).validate()
+        self.dt_s = dt_s = checked_period_s(dt_s)
+        initial = checked_initial_mass_kg(initial_mass_kg, bounds)
+        self.record = record = kernel.new_records(1)
+        kernel.fill_section(record['params'], method=kernel.METHOD_LYAPUNOV, dt_s=dt_s)
+        kernel.fill_section(record['params']['lyapunov'], mass_min_kg=bounds.mass_min_kg,
+                            mass_max_kg=bounds.mass_max_kg, gamma=p.gamma,
+                            known_mass_rate_kg_s=p.known_mass_rate_kg_s,
+                            rate_alpha=dt_s / (p.rate_filter_tau_s + dt_s),
+                            airborne_altitude_m=p.airborne_altitude_m,
+                            settle_time_s=p.settle_time_s, settled_rate_kg_s=p.settled_rate_kg_s)
+        record['state']['lyapunov']['mass_kg'] = initial
+        kernel.fill_section(record['state']['estimate'], mass_kg=initial, valid=False,
+                            std_kg=math.nan, rate_kg_s=0.0)
 
     @classmethod
     def from_vehicle(cls, vehicle, params: LyapunovMassParams | None = None,
@@ -144,10 +127,6 @@ class LyapunovMassEstimator:
     def mass_kg(self) -> float:
         """Current m_hat, kg."""
         return float(self.record['state']['estimate']['mass_kg'][0])
-
-    def estimate(self) -> MassEstimate:
-        """The current output without stepping."""
-        return kernel.estimate_of(self.record)
 
     def update(self, z8_m_s: float | None, bracket_z_m_s2: float | None,
                altitude_m: float, mass_rate_kg_s: float | None = None) -> MassEstimate:
@@ -177,8 +156,8 @@ class LyapunovMassEstimator:
         """
         a = self.params.known_mass_rate_kg_s if mass_rate_kg_s is None else mass_rate_kg_s
         has_terms = z8_m_s is not None and bracket_z_m_s2 is not None
-        out = kernel.lyapunov_update(self.record, 0, has_terms,
-                                     z8_m_s if has_terms else 0.0,
-                                     bracket_z_m_s2 if has_terms else 0.0,
-                                     float(altitude_m), float(a))
+        # Terms stamped with the tick itself: never too old.
+        out = kernel.lyapunov_step(self.record, 0, 0, float(altitude_m), has_terms, 0,
+                                   float(z8_m_s) if has_terms else 0.0,
+                                   float(bracket_z_m_s2) if has_terms else 0.0, float(a))
         return kernel.checked_estimate(out)

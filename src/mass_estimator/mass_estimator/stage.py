@@ -204,13 +204,15 @@ class EstimatorStage:
         self.refused_wrenches = 0
         self.last_refusal: Optional[str] = None
         self._lyapunov = method == 'lyapunov'
+        self._known_mass_rate_kg_s = float(estimator.params.known_mass_rate_kg_s
+                                           if self._lyapunov else 0.0)
         self._warm()
 
     def _warm(self) -> None:
         """Load the kernels now (not inside a deadline), on a scratch copy of the record."""
         scratch = self.record.copy()
         if self._lyapunov:
-            kernel.lyapunov_step(scratch, 0, 1, 1.0, True, 0, 0.0, 0.0)
+            kernel.lyapunov_step(scratch, 0, 1, 1.0, True, 0, 0.0, 0.0, 0.0)
         else:
             kernel.estimator_add_wrench(scratch, 0, 0, 0.0, True, 0.0, 0.0, 0.0, 1.0)
             kernel.kalman_step(scratch, 0, 1, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
@@ -298,11 +300,12 @@ class EstimatorStage:
         if self._lyapunov:
             if altitude_terms is None:
                 out = kernel.lyapunov_step(self.record, 0, stamp_ns, position[2], False, 0,
-                                           0.0, 0.0)
+                                           0.0, 0.0, self._known_mass_rate_kg_s)
             else:
                 terms_ns, z8_m_s, bracket_z_m_s2, _ = altitude_terms
                 out = kernel.lyapunov_step(self.record, 0, stamp_ns, position[2], True,
-                                           terms_ns, z8_m_s, bracket_z_m_s2)
+                                           terms_ns, z8_m_s, bracket_z_m_s2,
+                                           self._known_mass_rate_kg_s)
             if out[5] >= 0:
                 self.stale_terms += 1
                 self.last_stale_age_s = out[5] * 1e-9
