@@ -67,7 +67,9 @@ tick.
 Core faults: if the estimator refuses an update (a non-finite value; its
 state is left as it was) or returns a non-finite estimate, the node
 publishes the held m_hat flagged invalid on the status topic, logs it and
-counts ``core_faults``; it never exits over it.
+counts ``core_faults``; it never exits over it. A wrench command the stage
+refuses (not after the previous one handed over, or stamped before the
+previous estimator tick) is logged and counted in ``refused_wrenches``.
 
 Parameters
     ``method`` (``lyapunov`` | ``kalman``), ``initial_mass_kg`` (kg, default

@@ -15,7 +15,7 @@ from quad_common.rotations import euler_to_quaternion, rotate_body_to_world, uni
 from mass_estimator.config import HoverThrustKfParams, LyapunovMassParams
 from mass_estimator.hover_thrust_kf import HoverThrustKalmanFilter
 from mass_estimator.lyapunov import LyapunovMassEstimator
-from mass_estimator.stage import (NODE_NAME, PARAMETERS, AltitudeTermsSample,
+from mass_estimator.stage import (NODE_NAME, PARAMETERS, AltitudeTermsSample, StampedWindow,
                                   build_estimator_stage)
 
 SCHEDULE = load_schedule()
@@ -196,3 +196,12 @@ def test_a_non_finite_state_is_refused_and_the_estimate_held():
         with pytest.raises(ValueError, match='estimator state'):
             stage.step(t(EVERY), odometry(), (t(0), 0.1, G, 0.0))
         assert stage.mass_kg == held
+
+
+def test_the_node_s_window_hands_over_only_what_is_before_the_tick():
+    window = StampedWindow(3)
+    for stamp in (20, 0, 10, 30):            # beyond the capacity the oldest goes
+        window.add(stamp, f'w{stamp}')
+    assert window.get(0) is None
+    assert window.take_before(30) == [(10, 'w10'), (20, 'w20')]
+    assert len(window) == 1 and window.get(30) == 'w30'   # waits for the next tick
