@@ -120,11 +120,13 @@ def test_runs_repeat_and_leave_their_objects_untouched(vehicle):
     assert_same_flight(first.rows[0], run.run())
 
 
-def test_a_refused_estimator_step_makes_that_vehicle_s_rows_nan(vehicle):
+@pytest.mark.parametrize('estimator, field', [('lyapunov', 'mass_kg'), ('kalman', 'variance')])
+def test_a_refused_estimator_step_makes_that_vehicle_s_rows_nan(vehicle, estimator, field):
     scenario = load_scenario('constant_mass', vehicle)
-    runs = [OfflineRun(scenario, 'fo_ib', duration_s=1.0, vehicle=vehicle) for _ in range(2)]
+    runs = [OfflineRun(scenario, 'fo_ib', duration_s=1.0, vehicle=vehicle, estimator=estimator)
+            for _ in range(2)]
     # A NaN in the first vehicle's estimator state (the batch copies the stage's record).
-    runs[0].stages.estimator.record['state']['lyapunov']['mass_kg'] = math.nan
+    runs[0].stages.estimator.record['state'][estimator][field] = math.nan
     flown = BatchRun(runs).run()
     assert np.isnan(flown.rows[0]).all()           # refused at tick 0: NaN from there on
     assert np.isfinite(flown.rows[1, :, :14]).all()
