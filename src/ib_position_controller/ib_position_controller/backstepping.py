@@ -1,7 +1,11 @@
 """Integral backstepping position control with adaptive disturbance estimates.
 
-Pure core (no rclpy, no messages) of the paper's translational loop,
-section 3.2 (Eq. 13-29) with the mass estimate of section 4 (Eq. 32).
+The paper's translational loop, section 3.2 (Eq. 13-29) with the mass
+estimate of section 4 (Eq. 32): its gains and limits (validated
+dataclasses) and the controller object. The per-tick arithmetic described
+below is compiled, once, in :mod:`ib_position_controller.kernel`
+(``_ib_axis``, ``_attitude_from_accel``, ``_control``); the objects here
+hold its parameter and state row. No rclpy, no messages.
 
 Conventions (DESIGN.md section 2): world ENU (z up, gravity along -z), body
 FLU, ZYX Euler angles (roll phi, pitch theta, yaw psi), R = Rz(psi) Ry(theta)
@@ -42,7 +46,7 @@ the vertical force is right even while the attitude loop is still turning;
 when the attitude has reached the setpoint this equals |f|.
 
 The PID baseline (:mod:`ib_position_controller.pid_position`) uses the same
-conversion function; it lives here only, once.
+conversion function; it lives in the kernel only, once.
 
 Singularities: 1 / (cos(phi) cos(theta)) is evaluated with the cosine
 floored at cos(tilt_max_rad) (never divides by ~0 when the vehicle is
@@ -62,15 +66,22 @@ subtracts it.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Mapping, NamedTuple, Sequence
 
+import numpy as np
+
 from quad_common.config import ConfigError
+
+from ib_position_controller import kernel
 
 __all__ = [
     'AltitudeTerms',
     'BacksteppingGains',
+    'CompiledController',
     'ConversionParams',
+    'CoreFault',
     'IntegralBacksteppingController',
     'ParameterError',
     'PositionCommand',
@@ -207,6 +218,14 @@ class ConversionParams:
         """Plain mapping of every parameter (for declaring ROS parameters)."""
         return asdict(self)
 
+    def fill(self, record) -> None:
+        """Write these limits into a :data:`~ib_position_controller.kernel.CONVERSION` record."""
+        record.gravity_m_s2 = self.gravity_m_s2
+        record.thrust_min_n = self.thrust_min_n
+        record.thrust_max_n = self.thrust_max_n
+        record.tan_tilt_max = math.tan(self.tilt_max_rad)
+        record.cos_tilt_max = math.cos(self.tilt_max_rad)
+
 
 class ThrustAttitude(NamedTuple):
     """Result of :func:`thrust_accel_to_attitude`.
@@ -292,54 +311,18 @@ def thrust_accel_to_attitude(thrust_accel_m_s2: Sequence[float], mass_kg: float,
     gives theta = atan2(b_x, b_z) and phi = atan2(-b_y, hypot(b_x, b_z)),
     with |phi|, |theta| < 90 deg whenever b_z > 0 (always, after limiting).
     A +x demand at yaw 0 therefore gives a positive pitch (nose down in FLU)
-    and a +y demand a negative roll.
+    and a +y demand a negative roll. The controllers run the same compiled
+    function (:func:`ib_position_controller.kernel.attitude_from_accel`).
     """
-    fx = mass_kg * thrust_accel_m_s2[0]
-    fy = mass_kg * thrust_accel_m_s2[1]
-    fz = mass_kg * thrust_accel_m_s2[2]
-    thrust_max = params.thrust_max_n
-    saturation = 0
-    tilt_limited = False
-    if fz < params.thrust_min_n:
-        # Cannot pull down (or below the floor): the vertical demand is lost.
-        fz = params.thrust_min_n
-        saturation = -1
-    if fz > thrust_max:
-        fz = thrust_max
-        saturation = 1
-    horizontal = math.hypot(fx, fy)
-    horizontal_max = fz * math.tan(params.tilt_max_rad)
-    # Vertical priority: the horizontal part gets what the ceiling leaves.
-    room = thrust_max * thrust_max - fz * fz
-    horizontal_max = min(horizontal_max, math.sqrt(room) if room > 0.0 else 0.0)
-    if horizontal > horizontal_max:
-        scale = horizontal_max / horizontal
-        fx *= scale
-        fy *= scale
-        horizontal = horizontal_max
-        tilt_limited = True
-    norm = math.sqrt(horizontal * horizontal + fz * fz)
-    if norm > 1e-9:
-        nx, ny, nz = fx / norm, fy / norm, fz / norm
-    else:
-        nx, ny, nz = 0.0, 0.0, 1.0
-    sy, cy = math.sin(yaw_rad), math.cos(yaw_rad)
-    bx = cy * nx + sy * ny
-    by = -sy * nx + cy * ny
-    pitch = math.atan2(bx, nz)
-    roll = math.atan2(-by, math.hypot(bx, nz))
-    if cos_tilt_now is None:
-        thrust = norm
-    else:
-        cos_floor = math.cos(params.tilt_max_rad)
-        thrust = fz / (cos_tilt_now if cos_tilt_now > cos_floor else cos_floor)
-    if thrust > thrust_max:
-        thrust = thrust_max
-        saturation = 1
-    elif thrust < params.thrust_min_n:
-        thrust = params.thrust_min_n
-    return ThrustAttitude(roll, pitch, thrust, (nx, ny, nz), (fx, fy, fz),
-                          tilt_limited, saturation)
+    conversion = np.zeros(1, kernel.CONVERSION)
+    params.fill(conversion[0])
+    (roll, pitch, thrust, nx, ny, nz, fx, fy, fz, tilt_limited,
+     saturation) = kernel.attitude_from_accel(
+        conversion, 0, float(thrust_accel_m_s2[0]), float(thrust_accel_m_s2[1]),
+        float(thrust_accel_m_s2[2]), float(mass_kg), float(yaw_rad),
+        1.0 if cos_tilt_now is None else float(cos_tilt_now), cos_tilt_now is not None)
+    return ThrustAttitude(roll, pitch, thrust, (nx, ny, nz), (fx, fy, fz), tilt_limited,
+                          saturation)
 
 
 # ---------------------------------------------------------------------------
@@ -404,19 +387,140 @@ class PositionCommand(NamedTuple):
     thrust_saturation: int
 
 
-def check_inputs(position_m, velocity_m_s, attitude_rpy_rad, mass_kg: float) -> None:
-    """Raise ValueError if a measured input is non-finite or the mass not > 0.
+class CoreFault(ValueError):
+    """A compiled step refused its inputs or repaired its state; ``status`` says which.
 
-    One sum is enough: any NaN or infinity makes it non-finite.
+    A :class:`ValueError`, the refusal the nodes already handle: they hold
+    their last good output and count a ``core_fault``.
     """
-    total = (position_m[0] + position_m[1] + position_m[2] + velocity_m_s[0]
-             + velocity_m_s[1] + velocity_m_s[2] + attitude_rpy_rad[0]
-             + attitude_rpy_rad[1] + attitude_rpy_rad[2])
-    if not math.isfinite(total):
-        raise ValueError(f'non-finite state: position {tuple(position_m)}, velocity '
-                         f'{tuple(velocity_m_s)}, attitude {tuple(attitude_rpy_rad)}')
-    if not (math.isfinite(mass_kg) and mass_kg > 0.0):
-        raise ValueError(f'mass must be finite and > 0 kg, got {mass_kg!r}')
+
+    def __init__(self, status: int, message: str):
+        self.status = status
+        super().__init__(message)
+
+
+def raise_for_status(status: int, inputs: str, mass_kg) -> None:
+    """Raise the :class:`CoreFault` of a nonzero kernel status; ``inputs`` describes them."""
+    if status == kernel.STATUS_NON_FINITE_INPUT:
+        message = f'non-finite state: {inputs}'
+    elif status == kernel.STATUS_BAD_MASS:
+        message = f'mass must be finite and > 0 kg, got {mass_kg!r}'
+    elif status == kernel.STATUS_STATE_RESET:
+        message = ('non-finite controller state (an integral or D_hat): reset to zero, '
+                   'no output this tick')
+    elif status == kernel.STATUS_REFERENCE_RESET:
+        message = ('non-finite reference: now holding the measured position, no output '
+                   'this tick')
+    elif status == kernel.STATUS_PROGRAM_TOO_LONG:
+        message = 'a trajectory does not fit the room reserved for it: not applied'
+    else:
+        message = f'position kernel status {status}'
+    raise CoreFault(status, message)
+
+
+#: One step's :data:`~ib_position_controller.kernel.OUT`, field by field.
+Output = namedtuple('Output', kernel.OUT.names)
+
+
+def command_from_output(o: Output) -> PositionCommand:
+    """The :class:`PositionCommand` of a kernel step's output."""
+    terms = AltitudeTerms(o.z7_m, o.z8_m_s, o.bracket_z_m_s2, o.p7_m_s) if o.has_terms else None
+    return PositionCommand(
+        attitude_setpoint_rpy_rad=(o.roll_rad, o.pitch_rad, o.yaw_rad),
+        thrust_n=o.thrust_n,
+        disturbance_estimate_n=(o.d_hat_x_n, o.d_hat_y_n, o.d_hat_z_n),
+        altitude_terms=terms,
+        tracking_errors_m=(o.error_x_m, o.error_y_m, o.error_z_m),
+        virtual_inputs=(o.u_x, o.u_y),
+        thrust_accel_m_s2=(o.demand_x_m_s2, o.demand_y_m_s2, o.demand_z_m_s2),
+        tilt_limited=o.tilt_limited,
+        thrust_saturation=o.thrust_saturation,
+    )
+
+
+class CompiledController:
+    """A position controller whose update is the compiled ``kernel.controller_update``.
+
+    Holds one :data:`~ib_position_controller.kernel.POSITION` row
+    (``record``): the parameters its subclass fills from its gains, the
+    integrals, D_hat and anti-windup memory, and the latest output. The
+    :class:`~ib_position_controller.stage.PositionStage` flies the same row.
+    """
+
+    def __init__(self, conversion: ConversionParams | None, dt_s: float):
+        self.conversion = (conversion or ConversionParams()).validate()
+        if not (math.isfinite(dt_s) and 0.0 < dt_s <= 1.0):
+            raise ParameterError('dt_s', dt_s, 'must be in (0, 1] s')
+        self.dt_s = float(dt_s)
+        self.record = np.zeros(1, kernel.POSITION)
+        params = self.record[0].params
+        params.dt_s = self.dt_s
+        self.conversion.fill(params.conversion)
+        self._out = self.record['out']
+
+    def reset(self) -> None:
+        """Zero the integrals, the disturbance estimates and the anti-windup memory."""
+        state = self.record[0].controller
+        state.integral_m_s[:] = 0.0
+        state.d_hat_n[:] = 0.0
+        state.hold_sign[:] = 0
+
+    @property
+    def integrals_m_s(self) -> tuple[float, float, float]:
+        """Current integrals (x, y, z), m s: (p9, p11, p7) for backstepping."""
+        return tuple(self.record[0].controller.integral_m_s.tolist())
+
+    def update(self, ref, position_m: Sequence[float], velocity_m_s: Sequence[float],
+               attitude_rpy_rad: Sequence[float],
+               mass_estimate_kg: float | None = None) -> PositionCommand:
+        """One control step.
+
+        Parameters
+        ----------
+        ref : PositionReference
+            Desired position (3,) m, velocity (3,) m/s, acceleration (3,)
+            m/s^2 (world) and yaw, rad, at this instant.
+        position_m : (3,) sequence, m, world
+        velocity_m_s : (3,) sequence, m/s, world
+        attitude_rpy_rad : (3,) sequence, rad
+            Measured ZYX (roll, pitch, yaw).
+        mass_estimate_kg : float, kg
+            m_hat used in Eq. (32) (and for the horizontal forces); the PID
+            baseline ignores it and flies its nominal mass.
+
+        Returns
+        -------
+        PositionCommand
+            Attitude setpoint (roll, pitch from the thrust direction, yaw
+            from the reference), U1, D_hat and the altitude terms.
+
+        Raises
+        ------
+        CoreFault
+            A ValueError: the state is not finite or the mass is not > 0
+            (nothing changed), or the controller state was not finite (zeroed).
+
+        Notes
+        -----
+        Roll and pitch are solved for the *measured* yaw: the attitude loop
+        tracks the Euler angles axis by axis, so this is the pair that
+        points the thrust along f now, while a yaw change is still under
+        way; once the yaw has reached ``ref.yaw_rad`` the two coincide.
+        """
+        rp, rv, ra = ref.position_m, ref.velocity_m_s, ref.acceleration_m_s2
+        mass = math.nan if mass_estimate_kg is None else float(mass_estimate_kg)
+        status = kernel.controller_update(
+            self.record, 0, float(rp[0]), float(rp[1]), float(rp[2]), float(rv[0]),
+            float(rv[1]), float(rv[2]), float(ra[0]), float(ra[1]), float(ra[2]),
+            float(ref.yaw_rad), float(position_m[0]), float(position_m[1]),
+            float(position_m[2]), float(velocity_m_s[0]), float(velocity_m_s[1]),
+            float(velocity_m_s[2]), float(attitude_rpy_rad[0]), float(attitude_rpy_rad[1]),
+            float(attitude_rpy_rad[2]), mass)
+        if status:
+            raise_for_status(status, f'position {tuple(position_m)}, velocity '
+                             f'{tuple(velocity_m_s)}, attitude {tuple(attitude_rpy_rad)}',
+                             mass_estimate_kg)
+        return command_from_output(Output._make(self._out.item(0)))
 
 
 # ---------------------------------------------------------------------------
@@ -516,58 +620,7 @@ class BacksteppingGains:
         return asdict(self)
 
 
-class _Axis:
-    """One integral backstepping channel (Eq. 16-18 and their x, y twins).
-
-    Plain attributes, no numpy: this runs thousands of times per second in
-    the offline tuner.
-    """
-
-    __slots__ = ('c1', 'c2', 'sigma', 'zeta', 'p_limit', 'p_band', 'd_limit',
-                 'k_err', 'k_rate', 'k_int', 'p', 'd_hat')
-
-    def __init__(self, c1: float, c2: float, sigma: float, zeta: float,
-                 p_limit: float, p_band: float, d_limit: float):
-        self.c1, self.c2, self.sigma, self.zeta = c1, c2, sigma, zeta
-        self.p_limit, self.p_band, self.d_limit = p_limit, p_band, d_limit
-        # Coefficients of the bracket (Eq. 24, 29), computed once.
-        self.k_err = -c1 * c1 + sigma + 1.0
-        self.k_rate = c1 + c2
-        self.k_int = -c1 * sigma
-        self.p = 0.0
-        self.d_hat = 0.0
-
-    def errors(self, pos_ref: float, vel_ref: float, pos: float, vel: float,
-               dt: float, hold_sign: int) -> tuple[float, float]:
-        """Position error, integral update (anti-windup), rate error.
-
-        ``hold_sign`` is +1 (-1) when the last output saturated in the
-        direction a positive (negative) position error pushes it: then p is
-        not integrated in that direction.
-        """
-        e = pos_ref - pos
-        if -self.p_band <= e <= self.p_band and not (
-                (hold_sign > 0 and e > 0.0) or (hold_sign < 0 and e < 0.0)):
-            p = self.p + e * dt
-            lim = self.p_limit
-            self.p = lim if p > lim else (-lim if p < -lim else p)
-        rate = vel_ref + self.c1 * e + self.sigma * self.p - vel
-        return e, rate
-
-    def bracket(self, e: float, rate: float, acc_ref: float) -> float:
-        """B of Eq. (24)/(29) without + g: the desired acceleration."""
-        return self.k_err * e + self.k_rate * rate + self.k_int * self.p + acc_ref
-
-    def adapt(self, rate: float, dt: float, hold_sign: int) -> None:
-        """D_hat_dot = -zeta * rate (Eq. 27-28), frozen/projected like p."""
-        if self.zeta == 0.0 or (hold_sign > 0 and rate > 0.0) or (hold_sign < 0 and rate < 0.0):
-            return
-        d = self.d_hat - self.zeta * rate * dt
-        lim = self.d_limit
-        self.d_hat = lim if d > lim else (-lim if d < -lim else d)
-
-
-class IntegralBacksteppingController:
+class IntegralBacksteppingController(CompiledController):
     """Integral backstepping x, y, z controller with adaptive D_hat (Eq. 16-32).
 
     Parameters
@@ -591,117 +644,23 @@ class IntegralBacksteppingController:
 
     def __init__(self, gains: BacksteppingGains | None = None,
                  conversion: ConversionParams | None = None, dt_s: float = 0.01):
+        super().__init__(conversion, dt_s)
         self.gains = (gains or BacksteppingGains()).validate()
-        self.conversion = (conversion or ConversionParams()).validate()
-        if not (math.isfinite(dt_s) and 0.0 < dt_s <= 1.0):
-            raise ParameterError('dt_s', dt_s, 'must be in (0, 1] s')
-        self.dt_s = float(dt_s)
         g = self.gains
-        self._x = _Axis(g.c9, g.c10, g.sigma_x, g.zeta_x, g.p_limit_xy_m_s,
-                        g.integral_band_xy_m, g.disturbance_limit_xy_n)
-        self._y = _Axis(g.c11, g.c12, g.sigma_y, g.zeta_y, g.p_limit_xy_m_s,
-                        g.integral_band_xy_m, g.disturbance_limit_xy_n)
-        self._z = _Axis(g.c7, g.c8, g.sigma_z, g.zeta_z, g.p_limit_z_m_s,
-                        g.integral_band_z_m, g.disturbance_limit_z_n)
-        self.reset()
-
-    def reset(self) -> None:
-        """Zero the integrals and the disturbance estimates (e.g. on landing)."""
-        for axis in (self._x, self._y, self._z):
-            axis.p = 0.0
-            axis.d_hat = 0.0
-        self._hold_z = 0
-        self._hold_x = 0
-        self._hold_y = 0
+        params = self.record[0].params
+        params.controller = kernel.CONTROLLER_IB
+        for axis, values in enumerate((
+                (g.c9, g.c10, g.sigma_x, g.zeta_x, g.p_limit_xy_m_s, g.integral_band_xy_m,
+                 g.disturbance_limit_xy_n),
+                (g.c11, g.c12, g.sigma_y, g.zeta_y, g.p_limit_xy_m_s, g.integral_band_xy_m,
+                 g.disturbance_limit_xy_n),
+                (g.c7, g.c8, g.sigma_z, g.zeta_z, g.p_limit_z_m_s, g.integral_band_z_m,
+                 g.disturbance_limit_z_n))):
+            row = params.ib[axis]
+            (row.c1, row.c2, row.sigma, row.zeta, row.p_limit_m_s, row.p_band_m,
+             row.d_limit_n) = values
 
     @property
     def disturbance_estimate_n(self) -> tuple[float, float, float]:
         """Current D_hat (x, y, z), N, world."""
-        return (self._x.d_hat, self._y.d_hat, self._z.d_hat)
-
-    @property
-    def integrals_m_s(self) -> tuple[float, float, float]:
-        """Current (p9, p11, p7), m s."""
-        return (self._x.p, self._y.p, self._z.p)
-
-    def update(self, ref, position_m: Sequence[float], velocity_m_s: Sequence[float],
-               attitude_rpy_rad: Sequence[float], mass_estimate_kg: float) -> PositionCommand:
-        """One control step.
-
-        Parameters
-        ----------
-        ref : PositionReference
-            Desired position (3,) m, velocity (3,) m/s, acceleration (3,)
-            m/s^2 (world) and yaw, rad, at this instant.
-        position_m : (3,) sequence, m, world
-        velocity_m_s : (3,) sequence, m/s, world
-        attitude_rpy_rad : (3,) sequence, rad
-            Measured ZYX (roll, pitch, yaw).
-        mass_estimate_kg : float, kg
-            m_hat used in Eq. (32) (and for the horizontal forces).
-
-        Returns
-        -------
-        PositionCommand
-            Attitude setpoint (roll, pitch from the thrust direction, yaw
-            from the reference), U1, D_hat and the altitude terms (z7, z8,
-            B_z, p7) for the mass law of Eq. (34).
-
-        Raises
-        ------
-        ValueError
-            If the state is not finite or the mass is not > 0.
-
-        Notes
-        -----
-        Roll and pitch are solved for the *measured* yaw: the attitude loop
-        tracks the Euler angles axis by axis, so this is the pair that
-        points the thrust along f now, while a yaw change is still under
-        way; once the yaw has reached ``ref.yaw_rad`` the two coincide.
-        """
-        check_inputs(position_m, velocity_m_s, attitude_rpy_rad, mass_estimate_kg)
-        dt = self.dt_s
-        m_hat = float(mass_estimate_kg)
-        rp, rv, ra = ref.position_m, ref.velocity_m_s, ref.acceleration_m_s2
-        ax_, ay_, az_ = self._x, self._y, self._z
-
-        # Eq. (16)-(18) and the x, y twins: errors, integrals, rate errors.
-        z9, z10 = ax_.errors(rp[0], rv[0], position_m[0], velocity_m_s[0], dt, self._hold_x)
-        z11, z12 = ay_.errors(rp[1], rv[1], position_m[1], velocity_m_s[1], dt, self._hold_y)
-        z7, z8 = az_.errors(rp[2], rv[2], position_m[2], velocity_m_s[2], dt, self._hold_z)
-        # Adaptive disturbance estimates (Eq. 27-28), then the brackets.
-        ax_.adapt(z10, dt, self._hold_x)
-        ay_.adapt(z12, dt, self._hold_y)
-        az_.adapt(z8, dt, self._hold_z)
-        b_x = ax_.bracket(z9, z10, ra[0])
-        b_y = ay_.bracket(z11, z12, ra[1])
-        b_z = az_.bracket(z7, z8, ra[2]) + self.conversion.gravity_m_s2
-        inv_m = 1.0 / m_hat
-        demand = (b_x - ax_.d_hat * inv_m, b_y - ay_.d_hat * inv_m, b_z - az_.d_hat * inv_m)
-
-        roll, pitch, yaw = attitude_rpy_rad
-        out = thrust_accel_to_attitude(demand, m_hat, yaw, self.conversion,
-                                       math.cos(roll) * math.cos(pitch))
-
-        # Anti-windup memory for the next step: +1 means "a positive error
-        # pushes further into the limit". p and D_hat both raise the demand
-        # for positive errors, so one sign serves both.
-        self._hold_z = out.thrust_saturation
-        if out.tilt_limited:
-            self._hold_x = 1 if demand[0] > 0.0 else -1
-            self._hold_y = 1 if demand[1] > 0.0 else -1
-        else:
-            self._hold_x = self._hold_y = 0
-
-        return PositionCommand(
-            attitude_setpoint_rpy_rad=(out.roll_rad, out.pitch_rad, ref.yaw_rad),
-            thrust_n=out.thrust_n,
-            disturbance_estimate_n=(ax_.d_hat, ay_.d_hat, az_.d_hat),
-            altitude_terms=AltitudeTerms(z7, z8, b_z, az_.p),
-            tracking_errors_m=(z9, z11, z7),
-            virtual_inputs=(out.direction[0], out.direction[1]),
-            thrust_accel_m_s2=demand,
-            tilt_limited=out.tilt_limited,
-            thrust_saturation=out.thrust_saturation,
-        )
-
+        return tuple(self.record[0].controller.d_hat_n.tolist())

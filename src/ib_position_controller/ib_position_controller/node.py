@@ -11,8 +11,8 @@ Subscribes
     ``/quad/setpoint/trajectory`` (trajectory_msgs/MultiDOFJointTrajectory,
     ``world``; on demand): timed points (``transforms[0]`` position and yaw,
     ``velocities[0].linear`` and ``accelerations[0].linear`` feed-forward,
-    ``time_from_start`` from ``header.stamp``), interpolated by
-    :class:`~ib_position_controller.reference.ReferenceGenerator`.
+    ``time_from_start`` from ``header.stamp``), interpolated by the
+    compiled reference of :mod:`ib_position_controller.kernel`.
 Publishes, every ``schedule.position_every_ticks`` (100 Hz), stamped t_k
     ``/quad/attitude_setpoint`` (geometry_msgs/QuaternionStamped, ``world``):
     desired ZYX roll, pitch, yaw;
@@ -50,7 +50,9 @@ A trajectory's feed-forward is refused beyond the limits' speed and
 acceleration. Every refusal is counted in the summary's
 ``rejected_messages``. Nothing is clamped.
 
-Core faults: if the controller returns a non-finite output, the node
+Core faults: if the compiled tick refuses a non-finite input, or finds its
+integrals, D_hat or reference non-finite (it resets them: zero, or a hold
+at the measured position), or its output is non-finite, the node
 publishes its last good setpoints instead (nothing, before the first: the
 attitude controller's watchdog then levels the vehicle), logs it and counts
 ``core_faults``; it never exits over it. Before any setpoint the reference
@@ -81,7 +83,8 @@ The tick itself (setpoint decoding and buffering, the first-odometry hold,
 the reference and the controller update) is
 :class:`~ib_position_controller.stage.PositionStage`, which the offline
 engine runs with the same values; this node only parses, checks frames,
-logs and publishes.
+logs and publishes. The stage loads its compiled kernels when it is built,
+before the node reports ready.
 """
 
 from __future__ import annotations
@@ -106,12 +109,8 @@ from ib_position_controller.conversions import (altitude_terms_msg, attitude_set
                                                 pose_setpoint_from_msg, thrust_setpoint_msg,
                                                 tracking_errors_msg, trajectory_from_msg)
 from ib_position_controller.geofence import Geofence
-from ib_position_controller.stage import (NODE_NAME, PARAMETERS, POSE, TRAJECTORY,
-                                          InvalidSetpoint, build_position_stage,
-                                          controller_state)
-
-#: Setpoint kind of the stage -> the topic it came from.
-SETPOINT_TOPICS = {POSE: topics.SETPOINT_POSE, TRAJECTORY: topics.SETPOINT_TRAJECTORY}
+from ib_position_controller.stage import (NODE_NAME, PARAMETERS, InvalidSetpoint,
+                                          build_position_stage, controller_state)
 
 
 class PositionControllerNode(TickedNode):
@@ -128,7 +127,7 @@ class PositionControllerNode(TickedNode):
         self.uses_estimate = self.stage.uses_estimate
         self.counters.update({'setpoints_applied': 0, 'late_setpoints': 0,
                               'geofence_breaches': 0})
-        self.geofence = (Geofence(self.stage.reference.params.box,
+        self.geofence = (Geofence(self.stage.reference_params.box,
                                   values['geofence.hold_inset_m'])
                          if values['geofence.enabled'] else None)
         self._last_good = None      # the newest PositionStep with finite outputs
@@ -151,7 +150,7 @@ class PositionControllerNode(TickedNode):
         self.pub_errors = self.create_output(Vector3Stamped, topics.POSITION_CTRL_ERRORS)
         self.pub_terms = (self.create_output(Vector3Stamped, topics.POSITION_CTRL_ALTITUDE_TERMS)
                           if self.uses_estimate else None)
-        box = ' x '.join(f'[{low:g}, {high:g}]' for low, high in self.stage.reference.params.box)
+        box = ' x '.join(f'[{low:g}, {high:g}]' for low, high in self.stage.reference_params.box)
         self.get_logger().info(f'{self.controller_kind} position control at '
                                f'{1.0 / dt_s:g} Hz, {self.mode} mode; flight box {box} m, '
                                f'geofence {"on" if self.geofence else "off"}')
@@ -210,7 +209,7 @@ class PositionControllerNode(TickedNode):
         if out is None:
             if self._last_good is None:
                 return      # nothing good to hold yet: the attitude failsafe takes over
-            out = self._last_good._replace(rejections=(), warnings=())
+            out = self._last_good._replace(warnings=())
         self._last_good = out
         command = out.command
         # The attitude controller waits for these two: publish them first.
@@ -222,8 +221,6 @@ class PositionControllerNode(TickedNode):
         self.pub_disturbance.publish(disturbance_estimate_msg(stamp_ns,
                                                               command.disturbance_estimate_n))
         self.pub_errors.publish(tracking_errors_msg(stamp_ns, command.tracking_errors_m))
-        for kind, reason in out.rejections:
-            self.reject(SETPOINT_TOPICS[kind], reason)
         for text in out.warnings:
             self.get_logger().warning(text)
         if self.stage.setpoints_applied != self.counters['setpoints_applied']:

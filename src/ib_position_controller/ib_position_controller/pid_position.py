@@ -1,8 +1,10 @@
 """Classic PID position controller: the paper's comparison baseline.
 
-Pure core (no rclpy, no messages), with the same ``update``/``reset``
-interface and :class:`~ib_position_controller.backstepping.PositionCommand`
-output as :class:`~ib_position_controller.backstepping.IntegralBacksteppingController`,
+Its gains (a validated dataclass) and the controller object; the law below
+is compiled once, in :mod:`ib_position_controller.kernel` (``_pid_axis``).
+The same ``update``/``reset`` interface and
+:class:`~ib_position_controller.backstepping.PositionCommand` output as
+:class:`~ib_position_controller.backstepping.IntegralBacksteppingController`,
 so that the node, the offline engine and the tuner swap one for the other.
 
 Per axis i (world x, y, z)::
@@ -13,28 +15,24 @@ Per axis i (world x, y, z)::
 
 The desired thrust acceleration (a_x, a_y, a_z + g) is multiplied by a fixed
 *nominal* mass (no estimator: the scenario's initial mass) and converted to
-roll, pitch and U1 by the same
-:func:`~ib_position_controller.backstepping.thrust_accel_to_attitude` as the
-backstepping controller (tilt limit, thrust limits, Eq. 32 tilt
-compensation). A mass change is therefore rejected only by the z integral,
-which is the baseline's expected weakness (paper Fig. 8-9).
+roll, pitch and U1 by the same conversion as the backstepping controller
+(tilt limit, thrust limits, Eq. 32 tilt compensation). A mass change is
+therefore rejected only by the z integral, which is the baseline's expected
+weakness (paper Fig. 8-9).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
-from ib_position_controller.backstepping import (ConversionParams, ParameterError,
-                                                 PositionCommand, check_positive,
-                                                 check_inputs, params_from_mapping,
-                                                 thrust_accel_to_attitude)
+from ib_position_controller import kernel
+from ib_position_controller.backstepping import (CompiledController, ConversionParams,
+                                                 ParameterError, check_positive,
+                                                 params_from_mapping)
 
 __all__ = ['PidPositionController', 'PidPositionGains']
-
-_ZERO3 = (0.0, 0.0, 0.0)
-
 
 @dataclass(frozen=True)
 class PidPositionGains:
@@ -79,7 +77,7 @@ class PidPositionGains:
         return asdict(self)
 
 
-class PidPositionController:
+class PidPositionController(CompiledController):
     """PID position control with a fixed nominal mass.
 
     Parameters
@@ -91,88 +89,26 @@ class PidPositionController:
         The mass the thrust is computed with (the scenario's initial mass).
     dt_s : float, s
         Update period (default 0.01 = 100 Hz).
+
+    :meth:`update` takes the backstepping controller's arguments and
+    ignores ``mass_estimate_kg``; its ``altitude_terms`` are None and its
+    ``disturbance_estimate_n`` zeros.
     """
 
     def __init__(self, gains: PidPositionGains | None = None,
                  conversion: ConversionParams | None = None,
                  nominal_mass_kg: float = 25.0, dt_s: float = 0.01):
-        self.gains = (gains or PidPositionGains()).validate()
-        self.conversion = (conversion or ConversionParams()).validate()
         if not (math.isfinite(nominal_mass_kg) and nominal_mass_kg > 0.0):
             raise ParameterError('nominal_mass_kg', nominal_mass_kg, 'must be > 0 kg')
-        if not (math.isfinite(dt_s) and 0.0 < dt_s <= 1.0):
-            raise ParameterError('dt_s', dt_s, 'must be in (0, 1] s')
+        super().__init__(conversion, dt_s)
+        self.gains = (gains or PidPositionGains()).validate()
         self.nominal_mass_kg = float(nominal_mass_kg)
-        self.dt_s = float(dt_s)
         g = self.gains
-        self._kp = (g.kp_xy, g.kp_xy, g.kp_z)
-        self._ki = (g.ki_xy, g.ki_xy, g.ki_z)
-        self._kd = (g.kd_xy, g.kd_xy, g.kd_z)
-        self._ilim = (g.integral_limit_xy_m_s, g.integral_limit_xy_m_s, g.integral_limit_z_m_s)
-        self.reset()
-
-    def reset(self) -> None:
-        """Zero the integrals."""
-        self._integral = [0.0, 0.0, 0.0]
-        self._hold = [0, 0, 0]
-
-    @property
-    def integrals_m_s(self) -> tuple[float, float, float]:
-        """Current error integrals (x, y, z), m s."""
-        return tuple(self._integral)
-
-    def update(self, ref, position_m: Sequence[float], velocity_m_s: Sequence[float],
-               attitude_rpy_rad: Sequence[float],
-               mass_estimate_kg: float | None = None) -> PositionCommand:
-        """One control step (same signature as the backstepping controller).
-
-        Parameters
-        ----------
-        ref : PositionReference
-        position_m, velocity_m_s : (3,) sequence, m and m/s, world
-        attitude_rpy_rad : (3,) sequence, rad, measured ZYX (roll, pitch, yaw)
-        mass_estimate_kg : float or None
-            Ignored: the baseline flies with ``nominal_mass_kg``.
-
-        Returns
-        -------
-        PositionCommand
-            ``altitude_terms`` is None and ``disturbance_estimate_n`` zeros.
-        """
-        m = self.nominal_mass_kg
-        check_inputs(position_m, velocity_m_s, attitude_rpy_rad, m)
-        dt = self.dt_s
-        rp, rv, ra = ref.position_m, ref.velocity_m_s, ref.acceleration_m_s2
-        integral, hold = self._integral, self._hold
-        errors = [0.0, 0.0, 0.0]
-        demand = [0.0, 0.0, 0.0]
-        for i in range(3):
-            e = rp[i] - position_m[i]
-            errors[i] = e
-            if not ((hold[i] > 0 and e > 0.0) or (hold[i] < 0 and e < 0.0)):
-                value = integral[i] + e * dt
-                lim = self._ilim[i]
-                integral[i] = lim if value > lim else (-lim if value < -lim else value)
-            demand[i] = (self._kp[i] * e + self._ki[i] * integral[i]
-                         + self._kd[i] * (rv[i] - velocity_m_s[i]) + ra[i])
-        demand[2] += self.conversion.gravity_m_s2
-        roll, pitch, yaw = attitude_rpy_rad
-        out = thrust_accel_to_attitude(demand, m, yaw, self.conversion,
-                                       math.cos(roll) * math.cos(pitch))
-        hold[2] = out.thrust_saturation
-        if out.tilt_limited:
-            hold[0] = 1 if demand[0] > 0.0 else -1
-            hold[1] = 1 if demand[1] > 0.0 else -1
-        else:
-            hold[0] = hold[1] = 0
-        return PositionCommand(
-            attitude_setpoint_rpy_rad=(out.roll_rad, out.pitch_rad, ref.yaw_rad),
-            thrust_n=out.thrust_n,
-            disturbance_estimate_n=_ZERO3,
-            altitude_terms=None,
-            tracking_errors_m=(errors[0], errors[1], errors[2]),
-            virtual_inputs=(out.direction[0], out.direction[1]),
-            thrust_accel_m_s2=(demand[0], demand[1], demand[2]),
-            tilt_limited=out.tilt_limited,
-            thrust_saturation=out.thrust_saturation,
-        )
+        params = self.record[0].params
+        params.controller = kernel.CONTROLLER_PID
+        params.nominal_mass_kg = self.nominal_mass_kg
+        for axis, values in enumerate(((g.kp_xy, g.ki_xy, g.kd_xy, g.integral_limit_xy_m_s),
+                                       (g.kp_xy, g.ki_xy, g.kd_xy, g.integral_limit_xy_m_s),
+                                       (g.kp_z, g.ki_z, g.kd_z, g.integral_limit_z_m_s))):
+            row = params.pid[axis]
+            row.kp, row.ki, row.kd, row.integral_limit_m_s = values

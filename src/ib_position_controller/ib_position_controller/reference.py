@@ -1,6 +1,7 @@
 """Position reference generation: pose setpoints and timed trajectories.
 
-Pure core (no rclpy, no messages). The node turns
+Validation here, arithmetic compiled (:mod:`ib_position_controller.kernel`);
+no rclpy, no messages. The node turns
 ``geometry_msgs/PoseStamped`` and ``trajectory_msgs/MultiDOFJointTrajectory``
 into :meth:`ReferenceGenerator.set_pose` / :meth:`ReferenceGenerator.set_trajectory`
 calls at the tick their stamp takes effect, and calls
@@ -38,11 +39,13 @@ Semantics
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import asdict, dataclass
 from typing import Any, Mapping, NamedTuple, Sequence
 
+import numpy as np
+
+from ib_position_controller import kernel
 from ib_position_controller.backstepping import ParameterError, params_from_mapping
 
 __all__ = [
@@ -162,6 +165,18 @@ class ReferenceParams:
         return ((self.box_min_x_m, self.box_max_x_m), (self.box_min_y_m, self.box_max_y_m),
                 (self.box_min_z_m, self.box_max_z_m))
 
+    def check_position(self, what: str, position_m: Sequence[float]) -> tuple:
+        """Validate a position (3,) m against finiteness and the flight box.
+
+        Returns the position as a float tuple; raises
+        :class:`InvalidReferenceError` / :class:`FlightBoxError`.
+        """
+        pos = _vector3(f'{what} position', position_m)
+        for axis, value, (low, high) in zip('xyz', pos, self.box):
+            if not low <= value <= high:
+                raise FlightBoxError(what, axis, value, low, high)
+        return pos
+
 
 def _vector3(what: str, value: Any) -> tuple[float, float, float]:
     try:
@@ -185,37 +200,62 @@ def _scalar(what: str, value: Any) -> float:
     return value
 
 
-def _wrap(angle: float) -> float:
-    return math.atan2(math.sin(angle), math.cos(angle))
+def trajectory_points_array(points: Sequence[TrajectoryPoint]) -> np.ndarray:
+    """Validated points as a 1-D :data:`~ib_position_controller.kernel.KNOT` array."""
+    array = np.zeros(len(points), kernel.KNOT)
+    for row, point in zip(array, points):
+        row.time_s = point.time_s
+        row.position_m[:] = point.position_m
+        row.velocity_m_s[:] = point.velocity_m_s
+        row.acceleration_m_s2[:] = point.acceleration_m_s2
+        row.yaw_rad = point.yaw_rad
+    return array
 
 
-class _Program:
-    """A validated, time-shifted list of knots (absolute times, s)."""
+def grown_knots(knots: np.ndarray, capacity: int) -> np.ndarray:
+    """``knots`` (2-D :data:`~ib_position_controller.kernel.KNOT`) with room for ``capacity``.
 
-    __slots__ = ('times', 'pos', 'vel', 'acc', 'yaw')
+    The knots already there are kept: a trajectory that starts later than
+    its first point samples the program it replaces.
+    """
+    if knots.shape[1] >= capacity:
+        return knots
+    grown = np.zeros((knots.shape[0], capacity), kernel.KNOT)
+    grown[:, :knots.shape[1]] = knots
+    return grown
 
-    def __init__(self, times, pos, vel, acc, yaw):
-        self.times, self.pos, self.vel, self.acc, self.yaw = times, pos, vel, acc, yaw
+
+def reference_from_sample(sample: tuple) -> PositionReference:
+    """The :class:`PositionReference` of a kernel sample (the 10 floats)."""
+    return PositionReference(sample[0:3], sample[3:6], sample[6:9], sample[9])
 
 
 class ReferenceGenerator:
     """Holds the active setpoint program and samples it in time.
+
+    Validation is here; setting and sampling the program run the compiled
+    reference of :mod:`ib_position_controller.kernel`, the one the
+    position stage flies.
 
     Parameters
     ----------
     params : ReferenceParams
         Flight box.
     initial : PositionReference or None
-        The reference before any setpoint (default: hold the origin, which
-        for a vehicle resting at the origin means "stay on the ground").
+        The reference before any setpoint, its position and yaw held
+        (default: hold the origin, which for a vehicle resting at the origin
+        means "stay on the ground").
     """
 
     def __init__(self, params: ReferenceParams | None = None,
                  initial: PositionReference | None = None):
         self.params = (params or ReferenceParams()).validate()
-        self._hold = initial if initial is not None else PositionReference.hold(_ZERO3)
-        self.check_position('initial reference', self._hold.position_m)
-        self._program: _Program | None = None
+        hold = initial if initial is not None else PositionReference.hold(_ZERO3)
+        self.check_position('initial reference', hold.position_m)
+        self._state = np.zeros(1, kernel.REFERENCE)
+        self._state[0].hold_position_m[:] = hold.position_m
+        self._state[0].hold_yaw_rad = hold.yaw_rad
+        self._knots = np.zeros((1, 0), kernel.KNOT)
 
     def check_position(self, what: str, position_m: Sequence[float]) -> tuple:
         """Validate a position (3,) m against finiteness and the flight box.
@@ -223,11 +263,7 @@ class ReferenceGenerator:
         Returns the position as a float tuple; raises
         :class:`InvalidReferenceError` / :class:`FlightBoxError`.
         """
-        pos = _vector3(f'{what} position', position_m)
-        for axis, value, (low, high) in zip('xyz', pos, self.params.box):
-            if not low <= value <= high:
-                raise FlightBoxError(what, axis, value, low, high)
-        return pos
+        return self.params.check_position(what, position_m)
 
     def set_pose(self, position_m: Sequence[float], yaw_rad: float = 0.0) -> PositionReference:
         """Jump the reference to a pose (zero velocity/acceleration feed-forward).
@@ -244,9 +280,8 @@ class ReferenceGenerator:
         """
         pos = self.check_position('pose setpoint', position_m)
         yaw = _scalar('pose setpoint yaw', yaw_rad)
-        self._hold = PositionReference(pos, _ZERO3, _ZERO3, _wrap(yaw))
-        self._program = None
-        return self._hold
+        kernel.reference_set_pose(self._state, 0, pos[0], pos[1], pos[2], yaw)
+        return PositionReference(pos, _ZERO3, _ZERO3, float(self._state[0].hold_yaw_rad))
 
     def set_trajectory(self, points: Sequence[TrajectoryPoint], start_time_s: float) -> None:
         """Replace the program by a timed trajectory starting at ``start_time_s``.
@@ -266,7 +301,7 @@ class ReferenceGenerator:
         start = _scalar('trajectory start time', start_time_s)
         if len(points) == 0:
             raise InvalidReferenceError('trajectory: needs at least one point')
-        times, pos, vel, acc, yaw = [], [], [], [], []
+        checked = []
         previous_t = -math.inf
         for i, point in enumerate(points):
             what = f'trajectory point {i}'
@@ -276,29 +311,21 @@ class ReferenceGenerator:
                     f'{what}: time {t:g} s must be >= 0 and after the previous point '
                     f'({previous_t:g} s)')
             previous_t = t
-            times.append(start + t)
-            pos.append(self.check_position(what, point.position_m))
-            vel.append(_vector3(f'{what} velocity', point.velocity_m_s))
-            acc.append(_vector3(f'{what} acceleration', point.acceleration_m_s2))
-            yaw.append(_scalar(f'{what} yaw', point.yaw_rad))
-        if times[0] > start:
-            now = self.sample(start)
-            times.insert(0, start)
-            pos.insert(0, now.position_m)
-            vel.insert(0, now.velocity_m_s)
-            acc.insert(0, now.acceleration_m_s2)
-            yaw.insert(0, now.yaw_rad)
-        # Unwrap yaw so that linear interpolation goes the shorter way.
-        unwrapped = [_wrap(yaw[0])]
-        for y in yaw[1:]:
-            unwrapped.append(unwrapped[-1] + _wrap(y - unwrapped[-1]))
-        self._program = _Program(times, pos, vel, acc, unwrapped)
-        self._hold = PositionReference(pos[-1], _ZERO3, _ZERO3, _wrap(unwrapped[-1]))
+            checked.append(TrajectoryPoint(
+                t, self.check_position(what, point.position_m),
+                _vector3(f'{what} velocity', point.velocity_m_s),
+                _vector3(f'{what} acceleration', point.acceleration_m_s2),
+                _scalar(f'{what} yaw', point.yaw_rad)))
+        # + 1: the reference at the start, prepended when the first point is later.
+        self._knots = grown_knots(self._knots, len(checked) + 1)
+        kernel.reference_set_trajectory(self._state, 0, self._knots,
+                                        trajectory_points_array(checked), start)
 
     @property
     def end_time_s(self) -> float | None:
         """Absolute time of the active trajectory's last point (None for a pose)."""
-        return None if self._program is None else self._program.times[-1]
+        knots = int(self._state[0].knots)
+        return None if knots == 0 else float(self._knots[0, knots - 1].time_s)
 
     def sample(self, t_s: float) -> PositionReference:
         """The reference at absolute time ``t_s``, s.
@@ -306,28 +333,5 @@ class ReferenceGenerator:
         Before a trajectory's first point the first point is returned; after
         its last, the last position and yaw are held with zero feed-forward.
         """
-        prog = self._program
-        if prog is None:
-            return self._hold
-        times = prog.times
-        if t_s >= times[-1]:
-            return self._hold
-        if t_s <= times[0]:
-            return PositionReference(prog.pos[0], prog.vel[0], prog.acc[0], _wrap(prog.yaw[0]))
-        i = bisect.bisect_right(times, t_s) - 1
-        t0, t1 = times[i], times[i + 1]
-        h = t1 - t0
-        s = (t_s - t0) / h
-        s2, s3 = s * s, s * s * s
-        # Cubic Hermite basis and its derivative with respect to s.
-        h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
-        d00, d10, d01, d11 = 6 * s2 - 6 * s, 3 * s2 - 4 * s + 1, -6 * s2 + 6 * s, 3 * s2 - 2 * s
-        p0, p1, v0, v1 = prog.pos[i], prog.pos[i + 1], prog.vel[i], prog.vel[i + 1]
-        a0, a1 = prog.acc[i], prog.acc[i + 1]
-        pos = tuple(h00 * p0[k] + h10 * h * v0[k] + h01 * p1[k] + h11 * h * v1[k]
-                    for k in range(3))
-        vel = tuple((d00 * p0[k] + d10 * h * v0[k] + d01 * p1[k] + d11 * h * v1[k]) / h
-                    for k in range(3))
-        acc = tuple(a0[k] + s * (a1[k] - a0[k]) for k in range(3))
-        yaw = prog.yaw[i] + s * (prog.yaw[i + 1] - prog.yaw[i])
-        return PositionReference(pos, vel, acc, _wrap(yaw))
+        return reference_from_sample(kernel.reference_sample(self._state, 0, self._knots,
+                                                             float(t_s)))

@@ -5,8 +5,10 @@ this module: the node declares :data:`PARAMETERS`, builds the stage with
 :func:`build_position_stage`, hands it the raw setpoint values of each message
 (:meth:`PositionStage.queue_pose`, :meth:`PositionStage.queue_trajectory`)
 and the decoded odometry of each due tick (:meth:`PositionStage.step`); the
-engine makes the same calls with the same values. One code path for the
-arithmetic is what makes the offline trajectory equal the lockstep ROS run's.
+engine makes the same calls with the same values, and the batch engine flies
+the stage's arrays (:attr:`PositionStage.arrays`) through the same compiled
+tick (:func:`ib_position_controller.kernel.position_step`). One code path for
+the arithmetic is what makes the offline trajectory equal the lockstep ROS run's.
 
 Setpoint semantics (DESIGN.md section 3)
     Each setpoint is validated when it is queued (finite, unit quaternion,
@@ -24,25 +26,31 @@ Setpoint semantics (DESIGN.md section 3)
 
 from __future__ import annotations
 
+import bisect
 import math
 import numbers
 from typing import Any, Mapping, NamedTuple, Optional, Sequence
 
+import numpy as np
+
 from quad_common.config import ConfigError, VehicleParams
-from quad_common.lockstep import EventQueue, OutOfOrderEvent
+from quad_common.lockstep import out_of_order
 from quad_common.limits import MAX_ACCELERATION_M_S2, MAX_SPEED_M_S, norm_beyond
 from quad_common.param_spec import ParamSpec
 from quad_common.rotations import (NotUnitQuaternion, quaternion_to_euler,
                                    rotate_body_to_world, unit_quaternion)
 
-from ib_position_controller.backstepping import (BacksteppingGains, ConversionParams,
-                                                 IntegralBacksteppingController,
-                                                 ParameterError, PositionCommand)
+from ib_position_controller import kernel
+from ib_position_controller.backstepping import (BacksteppingGains, CompiledController,
+                                                 ConversionParams,
+                                                 IntegralBacksteppingController, Output,
+                                                 ParameterError, PositionCommand,
+                                                 command_from_output, raise_for_status)
 from ib_position_controller.geofence import DEFAULT_HOLD_INSET_M
 from ib_position_controller.pid_position import PidPositionController, PidPositionGains
-from ib_position_controller.reference import (FlightBoxError, InvalidReferenceError,
-                                              PositionReference, ReferenceGenerator,
-                                              ReferenceParams, TrajectoryPoint)
+from ib_position_controller.reference import (FlightBoxError, PositionReference,
+                                              ReferenceParams, TrajectoryPoint,
+                                              grown_knots, trajectory_points_array)
 
 __all__ = [
     'CONTROLLERS',
@@ -245,7 +253,7 @@ def yaw_from_quaternion(field: str, quaternion_xyzw) -> float:
     return quaternion_to_euler(*unit)[2]
 
 
-def _inside_box(field: str, position_m: tuple, reference: ReferenceGenerator) -> tuple:
+def _inside_box(field: str, position_m: tuple, reference) -> tuple:
     try:
         return reference.check_position(field, position_m)
     except FlightBoxError as exc:
@@ -273,7 +281,7 @@ def _duration_s(time_s: float) -> float:
 
 
 def decode_pose(stamp_ns: int, position_m, quaternion_xyzw_raw,
-                reference: ReferenceGenerator) -> PoseSetpoint:
+                reference) -> PoseSetpoint:
     """Validated pose setpoint from the raw message values.
 
     Parameters
@@ -284,8 +292,8 @@ def decode_pose(stamp_ns: int, position_m, quaternion_xyzw_raw,
         ``pose.position``; must be finite and inside the flight box.
     quaternion_xyzw_raw : (4,) sequence
         ``pose.orientation`` as in the message (see :func:`yaw_from_quaternion`).
-    reference : ReferenceGenerator
-        Holds the flight box.
+    reference : ReferenceParams or ReferenceGenerator
+        The flight box (anything with ``check_position``).
 
     Raises
     ------
@@ -297,7 +305,7 @@ def decode_pose(stamp_ns: int, position_m, quaternion_xyzw_raw,
     return PoseSetpoint(stamp_ns, _inside_box('pose.position', position, reference), yaw_rad)
 
 
-def decode_trajectory(stamp_ns: int, points, reference: ReferenceGenerator) -> TrajectorySetpoint:
+def decode_trajectory(stamp_ns: int, points, reference) -> TrajectorySetpoint:
     """Validated trajectory setpoint from the raw message values.
 
     Parameters
@@ -310,8 +318,8 @@ def decode_trajectory(stamp_ns: int, points, reference: ReferenceGenerator) -> T
         translation and rotation, ``velocities[0].linear`` and
         ``accelerations[0].linear`` (world). Times must be >= 0 and strictly
         increasing; every position inside the flight box.
-    reference : ReferenceGenerator
-        Holds the flight box.
+    reference : ReferenceParams or ReferenceGenerator
+        The flight box (anything with ``check_position``).
 
     Raises
     ------
@@ -355,9 +363,6 @@ class PositionStep(NamedTuple):
         The controller's output (attitude and thrust setpoints, D_hat, terms).
     reference : PositionReference
         The reference sampled at this tick.
-    rejections : tuple of (str, str)
-        ``(kind, reason)`` of setpoints refused when applied at this tick
-        (kind :data:`POSE` or :data:`TRAJECTORY`); the node logs them.
     warnings : tuple of str
         One-off conditions the node logs (first odometry outside the box,
         no mass estimate yet).
@@ -365,7 +370,6 @@ class PositionStep(NamedTuple):
 
     command: PositionCommand
     reference: PositionReference
-    rejections: tuple
     warnings: tuple
 
 
@@ -377,13 +381,17 @@ def _clip_to_box(position_m, params: ReferenceParams) -> tuple:
 class PositionStage:
     """Setpoint buffering, the reference and one position controller.
 
+    The tick is :func:`ib_position_controller.kernel.position_step` on the
+    stage's arrays (:attr:`arrays`); this class validates and queues the
+    setpoints and turns the kernel's output and status into a
+    :class:`PositionStep` or a :class:`~ib_position_controller.backstepping.CoreFault`.
+
     Parameters
     ----------
     controller : IntegralBacksteppingController or PidPositionController
-        Anything with ``update(ref, position_m, velocity_m_s, attitude_rpy_rad,
-        mass_kg) -> PositionCommand``.
-    reference : ReferenceGenerator
-        The flight box and the reference before any setpoint.
+        Its parameter and state row is the stage's (the stage flies it).
+    reference_params : ReferenceParams
+        The flight box.
     uses_estimate : bool
         The controller takes the estimated mass (``ib``); else (``pid``) it
         flies its own fixed mass and ``mass_estimate_kg`` is ignored.
@@ -399,27 +407,88 @@ class PositionStage:
         Counters.
     """
 
-    def __init__(self, controller, reference: ReferenceGenerator, uses_estimate: bool,
-                 nominal_mass_kg: float):
+    def __init__(self, controller: CompiledController, reference_params: ReferenceParams,
+                 uses_estimate: bool, nominal_mass_kg: float):
         self.controller = controller
-        self.reference = reference
+        self.reference_params = reference_params.validate()
         self.uses_estimate = bool(uses_estimate)
         self.nominal_mass_kg = float(nominal_mass_kg)
         self.processed_ns = -1
         self.setpoints_applied = 0
         self.late_setpoints = 0
-        self._setpoints: EventQueue = EventQueue()
-        self._holding_first_odometry = False
         self._warned_no_estimate = False
+        self._position = controller.record
+        self._out = self._position['out']
+        row = self._position[0]
+        if self.uses_estimate:
+            row.params.nominal_mass_kg = self.nominal_mass_kg
+        box = self.reference_params.box
+        row.params.box_low_m[:] = [low for low, _ in box]
+        row.params.box_high_m[:] = [high for _, high in box]
+        row.reference.hold_position_m[:] = _clip_to_box((0.0, 0.0, 0.0), self.reference_params)
+        row.reference.applied_stamp_ns = -1
+        self._knots = np.zeros((1, 0), kernel.KNOT)
+        #: (due ns, arrival number, kind, setpoint) of each row of ``_setpoints``, in order.
+        self._queue: list = []
+        self._arrivals = 0
+        self._write_queue([])
+        self._load_kernels()
+
+    def _load_kernels(self) -> None:
+        """Load (or compile) the kernels now, on copies, not within the first tick's deadline."""
+        probe = kernel.stack_arrays([self.arrays])
+        kernel.position_step(probe.position, 0, probe.knots, probe.setpoints, probe.points, 0,
+                             0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, False, 0.0)
+        kernel.hold_pose(probe.position, 0, 0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def arrays(self) -> kernel.PositionArrays:
+        """The stage's own arrays (one row), as :func:`~ib_position_controller.kernel.position_step`
+        takes them; the batch engine copies them."""
+        return kernel.PositionArrays(self._position, self._knots, self._setpoints, self._points)
 
     # -- setpoints -------------------------------------------------------
+    def _write_queue(self, queue: list) -> None:
+        """The setpoint rows (and their trajectories' points) of ``queue``, from row 0."""
+        setpoints = np.zeros((1, len(queue)), kernel.SETPOINT)
+        points: list = []
+        longest = 0
+        for row, (due_ns, _, kind, setpoint) in zip(setpoints[0], queue):
+            row.due_ns = due_ns
+            row.stamp_ns = setpoint.stamp_ns
+            # A zero-stamped setpoint counts as stamped at the tick it is due.
+            row.order_stamp_ns = setpoint.stamp_ns or due_ns
+            if kind == POSE:
+                row.kind = kernel.KIND_POSE
+                row.position_m[:] = setpoint.position_m
+                row.yaw_rad = setpoint.yaw_rad
+            else:
+                row.kind = kernel.KIND_TRAJECTORY
+                row.first_point = len(points)
+                row.point_count = len(setpoint.points)
+                points.extend(setpoint.points)
+                longest = max(longest, len(setpoint.points))
+        self._queue = queue
+        self._setpoints = setpoints
+        self._points = trajectory_points_array(points).reshape(1, -1)
+        # + 1: the reference at the start, prepended when the first point is later.
+        self._knots = grown_knots(self._knots, longest + 1 if longest else 0)
+        self._position[0].reference.next_setpoint = 0
+
     def _push(self, kind: str, setpoint, processed_ns: int) -> bool:
-        try:
-            # Pose and trajectory set the same reference: one order for both.
-            late = self._setpoints.push(setpoint.stamp_ns, (kind, setpoint), processed_ns,
-                                        key='setpoint')
-        except OutOfOrderEvent as exc:
-            raise InvalidSetpoint(str(exc)) from exc
+        """Queue a validated setpoint by its stamp (``EventQueue``'s rules); True if late."""
+        applied_ns = int(self._position[0].reference.applied_stamp_ns)
+        stamp_ns = setpoint.stamp_ns
+        # Pose and trajectory set the same reference: one order for both.
+        if stamp_ns != 0 and stamp_ns < applied_ns:
+            raise InvalidSetpoint(out_of_order(
+                stamp_ns, f'the setpoint stamped {applied_ns * 1e-9:.6f} s already applied'))
+        late = stamp_ns != 0 and stamp_ns <= processed_ns
+        due_ns = processed_ns + 1 if (stamp_ns == 0 or late) else stamp_ns
+        self._arrivals += 1
+        queue = self._queue[int(self._position[0].reference.next_setpoint):]
+        bisect.insort(queue, (due_ns, self._arrivals, kind, setpoint))
+        self._write_queue(queue)
         if late:
             self.late_setpoints += 1
         return late
@@ -445,7 +514,7 @@ class PositionStage:
         InvalidSetpoint
             Nothing is buffered then.
         """
-        setpoint = decode_pose(stamp_ns, position_m, quaternion_xyzw_raw, self.reference)
+        setpoint = decode_pose(stamp_ns, position_m, quaternion_xyzw_raw, self.reference_params)
         return self._push(POSE, setpoint, processed_ns)
 
     def queue_trajectory(self, stamp_ns: int, points, processed_ns: int) -> bool:
@@ -454,48 +523,27 @@ class PositionStage:
         ``points`` as for :func:`decode_trajectory`; ``processed_ns`` as for
         :meth:`queue_pose`. Raises :class:`InvalidSetpoint`.
         """
-        setpoint = decode_trajectory(stamp_ns, points, self.reference)
+        setpoint = decode_trajectory(stamp_ns, points, self.reference_params)
         return self._push(TRAJECTORY, setpoint, processed_ns)
 
     def hold(self, position_m, yaw_rad: float) -> int:
         """Abandon the mission and hold a pose (the geofence's action).
 
         Discards the setpoints not yet applied and replaces the reference
-        (a trajectory included) by a hold at ``position_m`` (3,) m, ``world``,
-        and ``yaw_rad``; a setpoint queued afterwards applies as usual.
-        Returns the number of setpoints discarded.
+        (a trajectory included) by a hold at ``position_m`` (3,) m, ``world``
+        (inside the flight box), and ``yaw_rad``; a setpoint queued
+        afterwards applies as usual. Returns the number of setpoints discarded.
         """
-        discarded = self._setpoints.clear()
-        self.reference.set_pose(tuple(position_m), float(yaw_rad))
+        x, y, z = self.reference_params.check_position('hold', position_m)
+        discarded = self.pending_setpoints
+        self._write_queue([])
+        kernel.hold_pose(self._position, 0, x, y, z, float(yaw_rad))
         return discarded
 
     @property
     def pending_setpoints(self) -> int:
         """Number of setpoints buffered and not yet applied."""
-        return len(self._setpoints)
-
-    def _apply_due_setpoints(self, stamp_ns: int, rejections: list) -> None:
-        for kind, setpoint in self._setpoints.pop_due(stamp_ns):
-            try:
-                if kind == POSE:
-                    self.reference.set_pose(setpoint.position_m, setpoint.yaw_rad)
-                else:
-                    # A zero stamp starts the trajectory at the tick it is applied at.
-                    start_ns = setpoint.stamp_ns or stamp_ns
-                    self.reference.set_trajectory(setpoint.points, start_ns * 1e-9)
-            except InvalidReferenceError as exc:
-                rejections.append((kind, str(exc)))
-                continue
-            self.setpoints_applied += 1
-
-    def _hold_first_odometry(self, state: ControllerState, warnings: list) -> None:
-        """Before any setpoint, hold where the vehicle is (it rests on the ground)."""
-        position = _clip_to_box(state.position_m, self.reference.params)
-        if position != tuple(state.position_m):
-            warnings.append(f'first odometry position {tuple(state.position_m)} m is outside '
-                            f'the flight box; holding {position} m instead')
-        self.reference.set_pose(position, state.attitude_rpy_rad[2])
-        self._holding_first_odometry = True
+        return len(self._queue) - int(self._position[0].reference.next_setpoint)
 
     # -- control ---------------------------------------------------------
     def step(self, stamp_ns: int, odometry, mass_estimate_kg: Optional[float]) -> PositionStep:
@@ -516,25 +564,43 @@ class PositionStage:
         Returns
         -------
         PositionStep
+
+        Raises
+        ------
+        CoreFault
+            A ValueError: a non-finite input or mass (nothing changed but
+            the setpoints due, which are applied), or a non-finite
+            controller state or reference, which the kernel reset.
         """
-        state = controller_state(odometry)
-        rejections: list = []
-        warnings: list = []
-        if not self._holding_first_odometry:
-            self._hold_first_odometry(state, warnings)
-        self._apply_due_setpoints(stamp_ns, rejections)
+        (px, py, pz), (qx, qy, qz, qw), (vx, vy, vz), _ = odometry
+        has_mass = mass_estimate_kg is not None
+        status = kernel.position_step(
+            self._position, 0, self._knots, self._setpoints, self._points, stamp_ns,
+            float(px), float(py), float(pz), float(qx), float(qy), float(qz), float(qw),
+            float(vx), float(vy), float(vz), has_mass,
+            float(mass_estimate_kg) if has_mass else 0.0)
         self.processed_ns = stamp_ns
-        mass_kg = mass_estimate_kg if self.uses_estimate else None
-        if self.uses_estimate and mass_kg is None:
-            mass_kg = self.nominal_mass_kg
-            if not self._warned_no_estimate:
-                self._warned_no_estimate = True
-                warnings.append(f'no mass estimate yet: using nominal_mass_kg = '
-                                f'{self.nominal_mass_kg:g} kg until one arrives')
-        ref = self.reference.sample(stamp_ns * 1e-9)
-        command = self.controller.update(ref, state.position_m, state.velocity_m_s,
-                                         state.attitude_rpy_rad, mass_kg)
-        return PositionStep(command, ref, tuple(rejections), tuple(warnings))
+        o = Output._make(self._out.item(0))
+        self.setpoints_applied += o.setpoints_applied
+        warnings = []
+        if o.first_hold_clipped:
+            position = tuple(float(v) for v in odometry[0])
+            warnings.append(f'first odometry position {position} m is outside the flight '
+                            f'box; holding {_clip_to_box(position, self.reference_params)} m '
+                            'instead')
+        if self.uses_estimate and not has_mass and not self._warned_no_estimate:
+            self._warned_no_estimate = True
+            warnings.append(f'no mass estimate yet: using nominal_mass_kg = '
+                            f'{self.nominal_mass_kg:g} kg until one arrives')
+        if status:
+            raise_for_status(status, f'position {tuple(odometry[0])}, quaternion '
+                             f'{tuple(odometry[1])}, body velocity {tuple(odometry[2])}',
+                             mass_estimate_kg if self.uses_estimate else self.nominal_mass_kg)
+        reference = PositionReference((o.ref_x_m, o.ref_y_m, o.ref_z_m),
+                                      (o.ref_vx_m_s, o.ref_vy_m_s, o.ref_vz_m_s),
+                                      (o.ref_ax_m_s2, o.ref_ay_m_s2, o.ref_az_m_s2),
+                                      o.ref_yaw_rad)
+        return PositionStep(command_from_output(o), reference, tuple(warnings))
 
 
 # -- building -------------------------------------------------------------------
@@ -593,6 +659,4 @@ def build_position_stage(values: Mapping[str, Any], vehicle: VehicleParams, dt_s
         controller = IntegralBacksteppingController(ib_gains, conversion, dt_s)
     else:
         controller = PidPositionController(pid_gains, conversion, nominal_mass_kg, dt_s)
-    origin = PositionReference.hold(_clip_to_box((0.0, 0.0, 0.0), box))
-    return PositionStage(controller, ReferenceGenerator(box, initial=origin),
-                         values['controller'] == 'ib', nominal_mass_kg)
+    return PositionStage(controller, box, values['controller'] == 'ib', nominal_mass_kg)

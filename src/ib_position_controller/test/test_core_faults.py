@@ -1,13 +1,15 @@
-"""A position controller whose output turns non-finite does not publish it, nor die.
+"""A position controller whose output or state turns non-finite does not publish it, nor die.
 
 The node holds its last good setpoints (attitude, thrust, altitude terms),
 counts a ``core_fault`` and goes on. The node is built in this process (on
 a leased domain); its tick is called directly and the stage made to return
-a NaN thrust once, as no validated input could make it.
+a NaN thrust once, as no validated input could make it, or a NaN written
+into the compiled stage's state mid-flight.
 """
 
 import math
 
+import pytest
 import rclpy
 
 from ib_position_controller.node import PositionControllerNode
@@ -37,6 +39,34 @@ def test_a_non_finite_controller_output_holds_the_last_good_setpoints(lease):
         node.stage.step = good_step
         node.on_tick(15, 30_000_000, (HOVER, 20.0))
         assert math.isfinite(thrusts[-1]) and node.counters['core_faults'] == 1
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+@pytest.mark.parametrize('where', ['d_hat', 'integral', 'reference'])
+def test_a_nan_in_the_stage_state_is_reported_reset_and_flown_past(lease, where):
+    rclpy.init(domain_id=lease.domain_id)
+    try:
+        node = PositionControllerNode()
+        thrusts = []
+        node.pub_thrust.publish = lambda msg: thrusts.append(msg.vector.z)
+        node.pub_attitude.publish = lambda msg: None
+        for k in range(0, 50, 5):
+            node.on_tick(k, k * 2_000_000, (HOVER, 20.0))
+        row = node.stage.arrays.position[0]
+        if where == 'd_hat':
+            row.controller.d_hat_n[2] = math.nan
+        elif where == 'integral':
+            row.controller.integral_m_s[0] = math.nan
+        else:
+            row.reference.hold_position_m[1] = math.nan
+        node.on_tick(50, 100_000_000, (HOVER, 20.0))
+        assert node.counters['core_faults'] == 1
+        assert thrusts[-1] == thrusts[-2]                # the last good one, held
+        node.on_tick(55, 110_000_000, (HOVER, 20.0))     # the kernel reset what was bad
+        assert node.counters['core_faults'] == 1
+        assert math.isfinite(thrusts[-1]) and len(thrusts) == 12
         node.destroy_node()
     finally:
         rclpy.try_shutdown()

@@ -11,8 +11,9 @@ from quad_common.config import ConfigError, load_schedule, load_vehicle
 from quad_common.param_spec import resolve
 from quad_common.rotations import euler_to_quaternion, unit_quaternion
 
+from ib_position_controller import kernel
 from ib_position_controller.backstepping import (BacksteppingGains, ConversionParams,
-                                                 IntegralBacksteppingController)
+                                                 CoreFault, IntegralBacksteppingController)
 from ib_position_controller.pid_position import PidPositionGains
 from ib_position_controller.reference import PositionReference, ReferenceParams
 from ib_position_controller.stage import (NODE_NAME, PARAMETERS, InvalidSetpoint,
@@ -156,7 +157,7 @@ def test_before_any_setpoint_the_first_odometry_is_held_at_hover_thrust():
         assert step.command.tracking_errors_m == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
         assert step.command.attitude_setpoint_rpy_rad == pytest.approx((0.0, 0.0, 0.4),
                                                                        abs=1e-12)
-        assert step.rejections == () and step.warnings == ()
+        assert step.warnings == ()
     assert later.reference.position_m == (2.0, -1.0, 0.0)
 
 
@@ -300,3 +301,30 @@ def test_a_setpoint_older_than_the_newest_applied_is_refused_not_applied():
     # Late but newer than the applied one: applied at the next tick, as documented.
     assert stage.queue_pose(t(15), (2.0, 2.0, 2.0), LEVEL, t(20)) is True
     assert reference_of(run(stage, [25], odom)[25]) == (2.0, 2.0, 2.0)
+
+
+def test_non_finite_inputs_and_state_are_refused_or_reset_with_a_core_fault():
+    stage = make_stage()
+    stage.queue_pose(0, (0.0, 0.0, 1.02), LEVEL, -1)
+    stage.step(t(0), odometry((0.0, 0.0, 1.0)), 20.0)
+    row = stage.arrays.position[0]
+    before = row.controller.copy()
+    with pytest.raises(CoreFault, match='non-finite state') as info:
+        stage.step(t(5), odometry((0.0, math.nan, 1.0)), 20.0)
+    assert info.value.status == kernel.STATUS_NON_FINITE_INPUT
+    with pytest.raises(ValueError, match='mass must be finite and > 0 kg, got 0.0'):
+        stage.step(t(10), odometry((0.0, 0.0, 1.0)), 0.0)
+    assert row.controller == before                  # refused inputs changed nothing
+    assert row.controller.integral_m_s[2] == pytest.approx(0.02 * DT_S)
+    row.controller.d_hat_n[0] = math.inf
+    with pytest.raises(CoreFault, match='reset to zero'):
+        stage.step(t(20), odometry((0.0, 0.0, 1.0)), 20.0)
+    assert row.controller.d_hat_n.tolist() == [0.0, 0.0, 0.0]
+    assert row.controller.integral_m_s.tolist() == [0.0, 0.0, 0.0]
+    row.reference.hold_yaw_rad = math.nan
+    with pytest.raises(CoreFault, match='now holding the measured position'):
+        stage.step(t(25), odometry((0.3, 0.2, 1.0), yaw=0.1), 20.0)
+    step = stage.step(t(30), odometry((0.3, 0.2, 1.0), yaw=0.1), 20.0)
+    assert step.reference.position_m == (0.3, 0.2, 1.0)
+    assert step.reference.yaw_rad == pytest.approx(0.1, abs=1e-12)
+    assert math.isfinite(step.command.thrust_n)

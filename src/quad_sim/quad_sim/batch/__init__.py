@@ -11,8 +11,9 @@ engine's objects, tick for tick and float for float, and lives beside it
   first-order rotor lag);
 * :mod:`fo_attitude_controller.kernel`:
   :class:`~fo_attitude_controller.stage.AttitudeStage`;
-* :mod:`ib_position_controller.kernel`:
-  :class:`~ib_position_controller.stage.PositionStage`;
+* :mod:`ib_position_controller.kernel`: the tick of
+  :class:`~ib_position_controller.stage.PositionStage` itself, on copies of
+  each stage's own arrays (:attr:`~ib_position_controller.stage.PositionStage.arrays`);
 * :mod:`mass_estimator.kernel`: :class:`~mass_estimator.stage.EstimatorStage`
   (Lyapunov law and Kalman filter);
 * :mod:`quad_common.kernel_math`: the rotations they share.

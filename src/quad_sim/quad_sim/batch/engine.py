@@ -169,7 +169,7 @@ def _pack(run: OfflineRun) -> tuple:
     events = plant_kernel.pack_events(run.core)
     plant = plant_kernel.pack_plant(run.core)
     attitude = attitude_kernel.pack_attitude(run.stages.attitude)
-    position = position_kernel.pack_position(run.stages.position)
+    position = run.stages.position.arrays
     if run.stages.estimator is None:
         estimator = (np.zeros(estimator_kernel.ESTIMATOR_PARAMS_SIZE),
                      np.zeros(estimator_kernel.ESTIMATOR_STATE_SIZE), False)
@@ -201,7 +201,7 @@ def _stack(packs) -> list:
                _padded([e[2] for e in events], 0.0)]
     arrays += [attitude_kernel.stack_rows([a[0] for a in attitudes]),
                attitude_kernel.stack_rows([a[1] for a in attitudes])]
-    arrays += list(position_kernel.stack_positions(positions))
+    arrays += list(position_kernel.stack_arrays(positions))
     arrays += [np.stack([e[0] for e in estimators]), np.stack([e[1] for e in estimators]),
                np.array([e[2] for e in estimators])]
     return arrays
@@ -234,9 +234,18 @@ def _record(row, plant_params, plant_state, plant_istate, mass_estimate, wrench,
 
 
 @numba.njit(cache=True)
+def _failed(rows, i, tick, record):
+    """A kernel refused vehicle ``i``'s tick: NaN rows for it from this tick on."""
+    if record:
+        rows[i, tick:] = np.nan
+    else:
+        rows[i, 0] = np.nan
+
+
+@numba.njit(cache=True)
 def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
-         attitude_params, attitude_state, position_params, position_state, setpoint_ns,
-         setpoint_values, trajectory_points, estimator_params, estimator_state,
+         attitude_params, attitude_state, position, knots, setpoints, points,
+         estimator_params, estimator_state,
          has_estimator, rows, last_tick, tick_ns, position_every, estimator_every,
          gravity_m_s2, record):
     """Every vehicle's whole flight, the loop of ``OfflineRun.run`` (see the module doc).
@@ -245,7 +254,6 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
     (its rows stay in cache).
     """
     odom = np.empty(13)
-    out = np.empty(position_kernel.POSITION_OUT_SIZE)
     wrench = np.empty(4)
     reference = np.empty(3)
     d_hat = np.empty(3)
@@ -253,8 +261,7 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
         pp, ps, pi = plant_params[i], plant_state[i], plant_istate[i]
         es, ek, ev = ev_stamp[i], ev_kind[i], ev_values[i]
         ap, ast = attitude_params[i], attitude_state[i]
-        qp, qs, qn, qv, qt = (position_params[i], position_state[i], setpoint_ns[i],
-                              setpoint_values[i], trajectory_points[i])
+        out = position[i].out
         ep, est = estimator_params[i], estimator_state[i]
         wrench[:] = 0.0
         reference[:] = np.nan
@@ -277,20 +284,25 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
                 has_mass = True
                 attitude_kernel.set_hover_thrust(ap, ast, mass_estimate * gravity_m_s2[i])
             if tick % position_every == 0:
-                position_kernel.position_step(qp, qs, qn, qv, qt, stamp_ns, odom, has_mass,
-                                              mass_estimate, out)
+                status = position_kernel.position_step(
+                    position, i, knots, setpoints, points, stamp_ns, odom[0], odom[1], odom[2],
+                    odom[3], odom[4], odom[5], odom[6], odom[7], odom[8], odom[9], has_mass,
+                    mass_estimate)
+                if status != 0:
+                    _failed(rows, i, tick, record)
+                    break
                 has_sp, sp_stamp = True, stamp_ns
                 sp_roll, sp_pitch, sp_yaw = _decoded_attitude_setpoint(
-                    out[position_kernel.O_ROLL], out[position_kernel.O_PITCH],
-                    out[position_kernel.O_YAW])
-                thrust_sp = out[position_kernel.O_THRUST]
-                if out[position_kernel.O_HAS_TERMS] != 0.0:
+                    out.roll_rad, out.pitch_rad, out.yaw_rad)
+                thrust_sp = out.thrust_n
+                if out.has_terms:
                     has_terms, terms_stamp = True, stamp_ns
-                    z8 = out[position_kernel.O_Z8]
-                    bracket = out[position_kernel.O_BRACKET_Z]
-                for c in range(3):
-                    reference[c] = odom[c] + out[position_kernel.O_ERRORS + c]
-                    d_hat[c] = out[position_kernel.O_D_HAT + c]
+                    z8 = out.z8_m_s
+                    bracket = out.bracket_z_m_s2
+                reference[0] = odom[0] + out.error_x_m
+                reference[1] = odom[1] + out.error_y_m
+                reference[2] = odom[2] + out.error_z_m
+                d_hat[0], d_hat[1], d_hat[2] = out.d_hat_x_n, out.d_hat_y_n, out.d_hat_z_n
             attitude_kernel.attitude_step(ap, ast, stamp_ns, odom, has_sp, sp_stamp, sp_roll,
                                           sp_pitch, sp_yaw, has_sp, sp_stamp, thrust_sp,
                                           wrench)
