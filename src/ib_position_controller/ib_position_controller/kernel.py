@@ -623,7 +623,8 @@ class PositionArrays(NamedTuple):
 def _padded(rows: Sequence[np.ndarray], fill: np.ndarray) -> np.ndarray:
     """2-D ``rows`` (one row each) stacked, each padded at its end with ``fill``."""
     width = max(row.shape[1] for row in rows)
-    out = np.full((len(rows), width), fill, dtype=fill.dtype)
+    out = np.zeros((len(rows), width), fill.dtype)
+    out[:] = fill
     for i, row in enumerate(rows):
         out[i, :row.shape[1]] = row[0]
     return out
@@ -636,9 +637,14 @@ def stack_arrays(vehicles: Sequence[PositionArrays]) -> PositionArrays:
     zeros (a kernel reads a vehicle's knots and points only through its
     own setpoints).
     """
+    # Every array keeps the module's dtype objects: numba's dispatch from Python slows
+    # down (for every record array of the process) once it has met an equal copy.
     never = np.zeros((), SETPOINT)
     never['due_ns'] = NEVER_NS
-    return PositionArrays(np.concatenate([v.position for v in vehicles]),
+    position = np.zeros(len(vehicles), POSITION)
+    for i, v in enumerate(vehicles):
+        position[i] = v.position[0]
+    return PositionArrays(position,
                           _padded([v.knots for v in vehicles], np.zeros((), KNOT)),
                           _padded([v.setpoints for v in vehicles], never),
                           _padded([v.points for v in vehicles], np.zeros((), KNOT)))

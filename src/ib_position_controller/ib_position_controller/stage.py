@@ -74,7 +74,7 @@ __all__ = [
 NODE_NAME = 'position_controller'
 CONTROLLERS = ('ib', 'pid')
 
-#: Setpoint kinds, as named in :attr:`PositionStep.rejections`.
+#: Setpoint kinds of the stage's queue.
 POSE = 'pose'
 TRAJECTORY = 'trajectory'
 

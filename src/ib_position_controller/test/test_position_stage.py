@@ -328,3 +328,24 @@ def test_non_finite_inputs_and_state_are_refused_or_reset_with_a_core_fault():
     assert step.reference.position_m == (0.3, 0.2, 1.0)
     assert step.reference.yaw_rad == pytest.approx(0.1, abs=1e-12)
     assert math.isfinite(step.command.thrust_n)
+
+
+def test_the_stage_arrays_stack_into_a_batch_with_the_kernel_s_own_dtypes():
+    """BatchRun copies each stage's arrays: padded, and of the very dtype objects.
+
+    (numba's dispatch from Python slows down for every record array of the
+    process once it has met an equal but distinct dtype object.)
+    """
+    ib, pid = make_stage(), make_stage(controller='pid')
+    ib.queue_trajectory(t(10), [POINT, _point(time_s=0.1)], -1)
+    batch = kernel.stack_arrays([ib.arrays, pid.arrays])
+    assert [a.dtype for a in batch] == [kernel.POSITION, kernel.KNOT, kernel.SETPOINT,
+                                        kernel.KNOT]
+    assert all(a.dtype is b for a, b in zip(batch, (kernel.POSITION, kernel.KNOT,
+                                                     kernel.SETPOINT, kernel.KNOT)))
+    assert batch.knots.shape == (2, 3) and batch.points.shape == (2, 2)
+    assert batch.setpoints.shape == (2, 1)
+    assert batch.setpoints[1, 0].due_ns == kernel.NEVER_NS           # padding: never due
+    assert batch.position[1].params.controller == kernel.CONTROLLER_PID
+    batch.position[0].controller.d_hat_n[0] = 1.0                     # a copy
+    assert ib.arrays.position[0].controller.d_hat_n[0] == 0.0
