@@ -7,6 +7,7 @@ a NaN thrust once, as no validated input could make it, or a NaN written
 into the compiled stage's state mid-flight.
 """
 
+import contextlib
 import math
 
 import pytest
@@ -17,13 +18,23 @@ from ib_position_controller.node import PositionControllerNode
 HOVER = ((0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
-def test_a_non_finite_controller_output_holds_the_last_good_setpoints(lease):
+@contextlib.contextmanager
+def node_publishing_into(lease, thrusts: list):
+    """A PositionControllerNode whose thrust setpoints are appended to ``thrusts``."""
     rclpy.init(domain_id=lease.domain_id)
     try:
         node = PositionControllerNode()
-        thrusts = []
         node.pub_thrust.publish = lambda msg: thrusts.append(msg.vector.z)
         node.pub_attitude.publish = lambda msg: None
+        yield node
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def test_a_non_finite_controller_output_holds_the_last_good_setpoints(lease):
+    thrusts = []
+    with node_publishing_into(lease, thrusts) as node:
         good_step = node.stage.step
         node.on_tick(0, 0, (HOVER, 20.0))
         node.on_tick(5, 10_000_000, (HOVER, 20.0))
@@ -39,19 +50,12 @@ def test_a_non_finite_controller_output_holds_the_last_good_setpoints(lease):
         node.stage.step = good_step
         node.on_tick(15, 30_000_000, (HOVER, 20.0))
         assert math.isfinite(thrusts[-1]) and node.counters['core_faults'] == 1
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
 
 
 @pytest.mark.parametrize('where', ['d_hat', 'integral', 'reference'])
 def test_a_nan_in_the_stage_state_is_reported_reset_and_flown_past(lease, where):
-    rclpy.init(domain_id=lease.domain_id)
-    try:
-        node = PositionControllerNode()
-        thrusts = []
-        node.pub_thrust.publish = lambda msg: thrusts.append(msg.vector.z)
-        node.pub_attitude.publish = lambda msg: None
+    thrusts = []
+    with node_publishing_into(lease, thrusts) as node:
         for k in range(0, 50, 5):
             node.on_tick(k, k * 2_000_000, (HOVER, 20.0))
         row = node.stage.arrays.position[0]
@@ -67,6 +71,3 @@ def test_a_nan_in_the_stage_state_is_reported_reset_and_flown_past(lease, where)
         node.on_tick(55, 110_000_000, (HOVER, 20.0))     # the kernel reset what was bad
         assert node.counters['core_faults'] == 1
         assert math.isfinite(thrusts[-1]) and len(thrusts) == 12
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
