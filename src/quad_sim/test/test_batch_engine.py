@@ -126,3 +126,15 @@ def test_what_the_batch_cannot_fly_is_refused_by_name(vehicle):
     with pytest.raises(ValueError, match='same schedule and duration'):
         BatchRun([OfflineRun(scenario, 'fo_ib', duration_s=2.0, vehicle=vehicle),
                   OfflineRun(scenario, 'fo_ib', duration_s=3.0, vehicle=vehicle)])
+
+
+def test_a_vehicle_whose_position_tick_fails_records_nan_and_the_others_fly_on(vehicle):
+    """A non-finite D_hat (written into the stage before the batch copies it): NaN rows."""
+    scenario = load_scenario('constant_mass', vehicle)
+    bad = OfflineRun(scenario, 'fo_ib', duration_s=2.0, vehicle=vehicle)
+    bad.stages.position.arrays.position[0].controller.d_hat_n[0] = np.nan
+    flown = BatchRun([bad, OfflineRun(scenario, 'fo_ib', duration_s=2.0,
+                                      vehicle=vehicle)]).run()
+    assert np.isnan(flown.rows[0]).all()          # refused at tick 0: nothing flown
+    assert_same_flight(flown.rows[1], OfflineRun(scenario, 'fo_ib', duration_s=2.0,
+                                                 vehicle=vehicle).run())
