@@ -288,7 +288,7 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
                     position, i, knots, setpoints, points, stamp_ns, odom[0], odom[1], odom[2],
                     odom[3], odom[4], odom[5], odom[6], odom[7], odom[8], odom[9], has_mass,
                     mass_estimate)
-                if status != 0:
+                if status != position_kernel.STATUS_OK:
                     _failed(rows, i, tick, record)
                     break
                 has_sp, sp_stamp = True, stamp_ns
