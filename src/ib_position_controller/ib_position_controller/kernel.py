@@ -24,6 +24,11 @@ one); kernels take the arrays and the row ``i``:
 * ``points`` (2-D, :data:`KNOT`): the queued trajectories' points (times
   from the trajectory's start, yaw as decoded).
 
+Make the arrays with this module's dtype objects (``np.zeros(n, POSITION)``,
+:func:`stack_arrays`), not with functions that return an equal copy of the
+dtype (``np.concatenate``): once numba's dispatcher has met such a copy,
+every later call from Python with a record array costs about 2 us more.
+
 Failures: the kernels raise nothing; a step returns a status
 (:data:`STATUS_OK` or one of the ``STATUS_*`` below) and then leaves the
 command in ``out`` as it was.
