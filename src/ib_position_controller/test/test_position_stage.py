@@ -349,3 +349,21 @@ def test_the_stage_arrays_stack_into_a_batch_with_the_kernel_s_own_dtypes():
     assert batch.position[1].params.controller == kernel.CONTROLLER_PID
     batch.position[0].controller.d_hat_n[0] = 1.0                     # a copy
     assert ib.arrays.position[0].controller.d_hat_n[0] == 0.0
+
+
+def test_a_long_live_session_keeps_only_the_pending_setpoints_in_the_arrays():
+    """Setpoints arrive one after another for a long time: applied ones are dropped."""
+    stage = make_stage()
+    for k in range(0, 500, EVERY):
+        stage.queue_trajectory(0, [(0.1, (0.01 * k, 0.0, 1.0), LEVEL, (0.0,) * 3, (0.0,) * 3),
+                                   (0.2, (0.01 * k, 0.1, 1.0), LEVEL, (0.0,) * 3, (0.0,) * 3)],
+                               stage.processed_ns)
+        step = stage.step(t(k), odometry((0.0, 0.0, 1.0)), 20.0)
+        assert stage.pending_setpoints == 0
+    arrays = stage.arrays
+    assert arrays.setpoints.shape == (1, 1) and arrays.points.shape == (1, 2)
+    assert arrays.knots.shape == (1, 3)
+    assert stage.setpoints_applied == 100 and stage.pending_setpoints == 0
+    # The last one flies to its end, then holds it.
+    assert step.reference.position_m[0] < 4.95
+    assert reference_of(stage.step(t(600), odometry((0.0, 0.0, 1.0)), 20.0)) == (4.95, 0.1, 1.0)
