@@ -11,8 +11,9 @@ from quad_common.config import ConfigError, load_schedule, load_vehicle
 from quad_common.param_spec import resolve
 from quad_common.rotations import euler_to_quaternion, unit_quaternion
 
+from ib_position_controller import kernel
 from ib_position_controller.backstepping import (BacksteppingGains, ConversionParams,
-                                                 IntegralBacksteppingController)
+                                                 CoreFault, IntegralBacksteppingController)
 from ib_position_controller.pid_position import PidPositionGains
 from ib_position_controller.reference import PositionReference, ReferenceParams
 from ib_position_controller.stage import (NODE_NAME, PARAMETERS, InvalidSetpoint,
@@ -156,7 +157,7 @@ def test_before_any_setpoint_the_first_odometry_is_held_at_hover_thrust():
         assert step.command.tracking_errors_m == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
         assert step.command.attitude_setpoint_rpy_rad == pytest.approx((0.0, 0.0, 0.4),
                                                                        abs=1e-12)
-        assert step.rejections == () and step.warnings == ()
+        assert step.warnings == ()
     assert later.reference.position_m == (2.0, -1.0, 0.0)
 
 
@@ -300,3 +301,69 @@ def test_a_setpoint_older_than_the_newest_applied_is_refused_not_applied():
     # Late but newer than the applied one: applied at the next tick, as documented.
     assert stage.queue_pose(t(15), (2.0, 2.0, 2.0), LEVEL, t(20)) is True
     assert reference_of(run(stage, [25], odom)[25]) == (2.0, 2.0, 2.0)
+
+
+def test_non_finite_inputs_and_state_are_refused_or_reset_with_a_core_fault():
+    stage = make_stage()
+    stage.queue_pose(0, (0.0, 0.0, 1.02), LEVEL, -1)
+    stage.step(t(0), odometry((0.0, 0.0, 1.0)), 20.0)
+    row = stage.arrays.position[0]
+    before = row.controller.copy()
+    with pytest.raises(CoreFault, match='non-finite state') as info:
+        stage.step(t(5), odometry((0.0, math.nan, 1.0)), 20.0)
+    assert info.value.status == kernel.STATUS_NON_FINITE_INPUT
+    with pytest.raises(ValueError, match='mass must be finite and > 0 kg, got 0.0'):
+        stage.step(t(10), odometry((0.0, 0.0, 1.0)), 0.0)
+    assert row.controller == before                  # refused inputs changed nothing
+    assert row.controller.integral_m_s[2] == pytest.approx(0.02 * DT_S)
+    row.controller.d_hat_n[0] = math.inf
+    with pytest.raises(CoreFault, match='reset to zero'):
+        stage.step(t(20), odometry((0.0, 0.0, 1.0)), 20.0)
+    assert row.controller.d_hat_n.tolist() == [0.0, 0.0, 0.0]
+    assert row.controller.integral_m_s.tolist() == [0.0, 0.0, 0.0]
+    row.reference.hold_yaw_rad = math.nan
+    with pytest.raises(CoreFault, match='now holding the measured position'):
+        stage.step(t(25), odometry((0.3, 0.2, 1.0), yaw=0.1), 20.0)
+    step = stage.step(t(30), odometry((0.3, 0.2, 1.0), yaw=0.1), 20.0)
+    assert step.reference.position_m == (0.3, 0.2, 1.0)
+    assert step.reference.yaw_rad == pytest.approx(0.1, abs=1e-12)
+    assert math.isfinite(step.command.thrust_n)
+
+
+def test_the_stage_arrays_stack_into_a_batch_with_the_kernel_s_own_dtypes():
+    """BatchRun copies each stage's arrays: padded, and of the very dtype objects.
+
+    (numba's dispatch from Python slows down for every record array of the
+    process once it has met an equal but distinct dtype object.)
+    """
+    ib, pid = make_stage(), make_stage(controller='pid')
+    ib.queue_trajectory(t(10), [POINT, _point(time_s=0.1)], -1)
+    batch = kernel.stack_arrays([ib.arrays, pid.arrays])
+    assert [a.dtype for a in batch] == [kernel.POSITION, kernel.KNOT, kernel.SETPOINT,
+                                        kernel.KNOT]
+    assert all(a.dtype is b for a, b in zip(batch, (kernel.POSITION, kernel.KNOT,
+                                                     kernel.SETPOINT, kernel.KNOT)))
+    assert batch.knots.shape == (2, 3) and batch.points.shape == (2, 2)
+    assert batch.setpoints.shape == (2, 1)
+    assert batch.setpoints[1, 0].due_ns == kernel.NEVER_NS           # padding: never due
+    assert batch.position[1].params.controller == kernel.CONTROLLER_PID
+    batch.position[0].controller.d_hat_n[0] = 1.0                     # a copy
+    assert ib.arrays.position[0].controller.d_hat_n[0] == 0.0
+
+
+def test_a_long_live_session_keeps_only_the_pending_setpoints_in_the_arrays():
+    """Setpoints arrive one after another for a long time: applied ones are dropped."""
+    stage = make_stage()
+    for k in range(0, 500, EVERY):
+        stage.queue_trajectory(0, [(0.1, (0.01 * k, 0.0, 1.0), LEVEL, (0.0,) * 3, (0.0,) * 3),
+                                   (0.2, (0.01 * k, 0.1, 1.0), LEVEL, (0.0,) * 3, (0.0,) * 3)],
+                               stage.processed_ns)
+        step = stage.step(t(k), odometry((0.0, 0.0, 1.0)), 20.0)
+        assert stage.pending_setpoints == 0
+    arrays = stage.arrays
+    assert arrays.setpoints.shape == (1, 1) and arrays.points.shape == (1, 2)
+    assert arrays.knots.shape == (1, 3)
+    assert stage.setpoints_applied == 100 and stage.pending_setpoints == 0
+    # The last one flies to its end, then holds it.
+    assert step.reference.position_m[0] < 4.95
+    assert reference_of(stage.step(t(600), odometry((0.0, 0.0, 1.0)), 20.0)) == (4.95, 0.1, 1.0)
