@@ -22,6 +22,7 @@ from sensor_msgs.msg import JointState
 from quad_common.cdr import CdrError, decode_odometry, encode_odometry
 from quad_common.limits import InputLimits, norm_beyond
 from quad_common.rotations import NotUnitQuaternion, unit_quaternion
+from quad_common import state
 from quad_common.topics import BODY_FRAME, ROTOR_JOINT_NAMES, WORLD_FRAME
 
 
@@ -129,7 +130,7 @@ def odometry_msg(time_ns: int, position_m, quaternion_xyzw, velocity_body_m_s,
 
 
 def _validated_odometry(frame_id: str, child_frame_id: str, position, quaternion, velocity,
-                        rates, limits: InputLimits | None):
+                        rates, limits: InputLimits | None) -> state.Odometry:
     require_frame('header.frame_id', frame_id, (WORLD_FRAME,))
     require_frame('child_frame_id', child_frame_id, (BODY_FRAME,))
     position = require_finite('pose.pose.position', position)
@@ -143,11 +144,11 @@ def _validated_odometry(frame_id: str, child_frame_id: str, position, quaternion
         require_within('pose.pose.position', position, limits.max_abs_position_m, 'm')
         require_norm_within('twist.twist.linear', velocity, limits.max_speed_m_s, 'm/s')
         require_within('twist.twist.angular', rates, limits.max_body_rate_rad_s, 'rad/s')
-    return position, quaternion, velocity, rates
+    return state.Odometry(position, quaternion, velocity, rates)
 
 
-def odometry_from_msg(msg: Odometry, limits: InputLimits | None = None):
-    """Validated (position_m, quaternion_xyzw, velocity_body_m_s, body_rates_rad_s).
+def odometry_from_msg(msg: Odometry, limits: InputLimits | None = None) -> state.Odometry:
+    """Validated :class:`~quad_common.state.Odometry` of a nav_msgs/Odometry.
 
     Position is in ``world``; velocity and body rates in ``base_link``. With
     ``limits`` (what a node passes), a state no flight can have (position,
@@ -168,8 +169,9 @@ def odometry_bytes(time_ns: int, position_m, quaternion_xyzw, velocity_body_m_s,
                            velocity_body_m_s, body_rates_rad_s)
 
 
-def odometry_from_bytes(data: bytes, limits: InputLimits | None = None):
-    """(stamp_ns, validated odometry tuple) from serialized ``/quad/odom`` bytes.
+def odometry_from_bytes(data: bytes,
+                        limits: InputLimits | None = None) -> tuple[int, state.Odometry]:
+    """(stamp_ns, validated :class:`~quad_common.state.Odometry`) from ``/quad/odom`` bytes.
 
     The same checks and the same numbers as :func:`odometry_from_msg`.
     """
