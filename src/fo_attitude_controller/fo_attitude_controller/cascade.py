@@ -17,7 +17,10 @@ have the same interface::
                              body_rates_rad_s)          # (3,) ndarray
     ctrl.reset()
 
-and run the same :class:`AxisLoop` code: with ``lambda = mu = 1`` the FO
+and run the same compiled code: :func:`cascade_step` on the controller's
+record (:func:`.kernel.attitude_dtype`), whose six loops :func:`loop_step`
+runs. The classes build that record from the gains (operator design
+included) and read diagnostics from it. With ``lambda = mu = 1`` the FO
 cascade builds the PID's own integer operators, so it reproduces the PID
 (with ``ki = 0`` in the rate loop and ``kd = 0`` in the angle loop) bit for
 bit.
@@ -32,11 +35,17 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+import numba
 import numpy as np
 
-from .fractional import (BackwardDifference, BackwardEulerIntegrator, FractionalOperator,
-                         make_operator)
-from .gains import FOAttitudeGains, GainsError, PIDAttitudeGains
+from fo_attitude_controller.fractional import (BackwardDifference, BackwardEulerIntegrator,
+                                               FractionalOperator, make_operator,
+                                               operator_step)
+from fo_attitude_controller.gains import FOAttitudeGains, GainsError, PIDAttitudeGains
+from fo_attitude_controller.kernel import (ANTI_WINDUP_CODES, AW_BACK_CALCULATION,
+                                           AW_CLAMPING, STATUS_NON_FINITE_INPUT,
+                                           STATUS_NON_FINITE_OUTPUT, STATUS_OK,
+                                           attitude_dtype, copy_into, gl_capacity, loop_dtype)
 
 _TWO_PI = 2.0 * math.pi
 
@@ -45,9 +54,24 @@ class NonFiniteInputError(ValueError):
     """An input to ``update`` was NaN or infinite; the controller state is untouched."""
 
 
-def wrap_angle_rad(angle_rad: float) -> float:
+class NonFiniteOutputError(ValueError):
+    """A step's output was not finite (its state, or the thrust, is not)."""
+
+
+@numba.njit(cache=True)
+def wrap_angle_rad(angle_rad):
     """Wrap an angle to ``(-pi, pi]``, rad."""
     return math.pi - (math.pi - angle_rad) % _TWO_PI
+
+
+@numba.njit(cache=True)
+def body_rates_of(phi, theta, phi_dot, theta_dot, psi_dot):
+    """``W = E^-1 eta_dot``: the inverse of Eq. (4), (p, q, r) rad/s of ZYX Euler rates."""
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    stheta, ctheta = math.sin(theta), math.cos(theta)
+    return (phi_dot - stheta * psi_dot,
+            cphi * theta_dot + sphi * ctheta * psi_dot,
+            -sphi * theta_dot + cphi * ctheta * psi_dot)
 
 
 def euler_rates_to_body_rates(roll_rad: float, pitch_rad: float,
@@ -70,7 +94,8 @@ def euler_rates_to_body_rates(roll_rad: float, pitch_rad: float,
     ndarray, shape (3,), rad/s
         ``(p, q, r)`` about ``base_link`` x, y, z.
     """
-    return np.array(_e_inverse(roll_rad, pitch_rad, *(float(v) for v in euler_rates_rad_s)))
+    return np.array(body_rates_of(float(roll_rad), float(pitch_rad),
+                                  *(float(v) for v in euler_rates_rad_s)))
 
 
 def body_rates_to_euler_rates(roll_rad: float, pitch_rad: float,
@@ -97,14 +122,106 @@ def body_rates_to_euler_rates(roll_rad: float, pitch_rad: float,
                      (sphi * q + cphi * r) / ctheta))
 
 
-def _e_inverse(phi: float, theta: float, phi_dot: float, theta_dot: float,
-               psi_dot: float) -> tuple[float, float, float]:
-    sphi, cphi = math.sin(phi), math.cos(phi)
-    stheta, ctheta = math.sin(theta), math.cos(theta)
-    return (phi_dot - stheta * psi_dot,
-            cphi * theta_dot + sphi * ctheta * psi_dot,
-            -sphi * theta_dot + cphi * ctheta * psi_dot)
+# --------------------------------------------------------------------------
+# The loops and the cascade, compiled
+# --------------------------------------------------------------------------
 
+@numba.njit(cache=True)
+def loop_step(loop, error, measurement):
+    """One step of the loop record ``loop``: ``u = sat(kp e + I(ki e + aw) - kd F D(y))``.
+
+    Eq. (12) with the derivative on the measurement ``y`` (relative to the
+    first one, so that neither a setpoint step nor switching on kicks) and
+    the anti-windup of :class:`AxisLoop`. Returns the saturated output.
+    """
+    u = loop.kp * error
+    if loop.has_integrator:
+        v = loop.ki * error
+        excess = loop.excess
+        if excess != 0.0:
+            if loop.anti_windup == AW_BACK_CALCULATION:
+                v += loop.tracking_gain * excess
+            elif loop.anti_windup == AW_CLAMPING and v * excess < 0.0:
+                v = 0.0
+        i_term = operator_step(loop.integrator, v)
+        loop.integral = i_term
+        u += i_term
+    if loop.has_differentiator:
+        if loop.first:
+            loop.first = False
+            loop.y0 = measurement
+            loop.y_prev = measurement
+        if loop.angular:
+            loop.y_unwrapped += wrap_angle_rad(measurement - loop.y_prev)
+            loop.y_prev = measurement
+            d = operator_step(loop.differentiator, loop.y_unwrapped)
+        else:
+            d = operator_step(loop.differentiator, measurement - loop.y0)
+        if loop.has_filter:
+            d = loop.d_filt + loop.filter_a * (d - loop.d_filt)
+            loop.d_filt = d
+        d_term = loop.kd * d
+        loop.derivative = d_term
+        u -= d_term
+    loop.unsaturated = u
+    limit = loop.output_limit
+    if u > limit:
+        u = limit
+    elif u < -limit:
+        u = -limit
+    loop.excess = u - loop.unsaturated
+    loop.output = u
+    return u
+
+
+@numba.njit(cache=True)
+def update_loop(loops, i, error, measurement):
+    """:func:`loop_step` of row ``i`` of a loop record array."""
+    return loop_step(loops[i], error, measurement)
+
+
+@numba.njit(cache=True)
+def cascade_step(att, sp_roll, sp_pitch, sp_yaw, roll, pitch, yaw, p, q, r):
+    """Angle loops -> Eq. (4) inverse -> rate loops, on the attitude record ``att``.
+
+    Angles rad (ZYX Euler), rates rad/s (``base_link``). Returns ``(status,
+    U2, U3, U4)``, N m: ``STATUS_NON_FINITE_INPUT`` (nothing changed) if an
+    input is NaN or infinite, ``STATUS_NON_FINITE_OUTPUT`` if a torque is.
+    """
+    # One isfinite on the sum catches any NaN/inf (inf - inf is NaN).
+    if not math.isfinite(sp_roll + sp_pitch + sp_yaw + roll + pitch + yaw + p + q + r):
+        return STATUS_NON_FINITE_INPUT, math.nan, math.nan, math.nan
+    angle, rate = att.angle, att.rate
+    roll_dot = loop_step(angle[0], wrap_angle_rad(sp_roll - roll), roll)
+    pitch_dot = loop_step(angle[1], wrap_angle_rad(sp_pitch - pitch), pitch)
+    yaw_dot = loop_step(angle[2], wrap_angle_rad(sp_yaw - yaw), yaw)
+    p_sp, q_sp, r_sp = body_rates_of(roll, pitch, roll_dot, pitch_dot, yaw_dot)
+    u2 = loop_step(rate[0], p_sp - p, p)
+    u3 = loop_step(rate[1], q_sp - q, q)
+    u4 = loop_step(rate[2], r_sp - r, r)
+    euler_rate_sp, body_rate_sp = att.euler_rate_setpoint_rad_s, att.body_rate_setpoint_rad_s
+    euler_rate_sp[0], euler_rate_sp[1], euler_rate_sp[2] = roll_dot, pitch_dot, yaw_dot
+    body_rate_sp[0], body_rate_sp[1], body_rate_sp[2] = p_sp, q_sp, r_sp
+    status = STATUS_OK if math.isfinite(u2 + u3 + u4) else STATUS_NON_FINITE_OUTPUT
+    return status, u2, u3, u4
+
+
+@numba.njit(cache=True)
+def update_cascade(atts, i, sp_roll, sp_pitch, sp_yaw, roll, pitch, yaw, p, q, r):
+    """:func:`cascade_step` of row ``i`` of an attitude record array."""
+    return cascade_step(atts[i], sp_roll, sp_pitch, sp_yaw, roll, pitch, yaw, p, q, r)
+
+
+@numba.njit(cache=True)
+def rate_loops_saturated(att):
+    """Whether a rate loop of the attitude record ``att`` held its torque at the limit."""
+    rate = att.rate
+    return rate[0].excess != 0.0 or rate[1].excess != 0.0 or rate[2].excess != 0.0
+
+
+# --------------------------------------------------------------------------
+# Python classes: configuration, records, diagnostics
+# --------------------------------------------------------------------------
 
 class AxisLoop:
     """One loop of one axis: ``u = sat(kp e + I(e) - kd F(s) D(y))``.
@@ -115,7 +232,9 @@ class AxisLoop:
     measurement: a setpoint step does not kick), relative to the first
     measurement after :meth:`reset`, so that switching on with ``y != 0``
     does not kick either. ``F = 1/(tc s + 1)``, discretised with its pole
-    matched (``exp(-dt/tc)``).
+    matched (``exp(-dt/tc)``). The step is :func:`loop_step` on the loop's
+    record (:attr:`record`, :func:`.kernel.loop_dtype`), into which the
+    operators' designs are copied.
 
     Parameters
     ----------
@@ -124,7 +243,8 @@ class AxisLoop:
     kp, ki, kd : float
         Gains (``ki = 0`` / ``kd = 0`` remove the term and its state).
     integrator, differentiator : FractionalOperator or None
-        Discrete ``s^-lambda`` and ``s^mu`` at ``dt_s``.
+        Discrete ``s^-lambda`` and ``s^mu`` at ``dt_s`` (their designs and
+        current state are copied; the loop steps its own copy).
     d_filter_tc_s : float, s
         Derivative low-pass time constant (0 = none).
     output_limit : float
@@ -147,69 +267,63 @@ class AxisLoop:
         differentiating, for angles.
     """
 
-    __slots__ = ('dt_s', 'kp', 'ki', 'kd', '_integ', '_diff', '_filter_a', 'output_limit',
-                 '_aw_mode', '_kt', '_angular', '_excess', '_first', '_y0', '_y_prev',
-                 '_y_unwrapped', '_d_filt', 'last_output', 'last_unsaturated',
-                 'last_integral', 'last_derivative')
-
     def __init__(self, *, dt_s: float, kp: float, ki: float = 0.0, kd: float = 0.0,
                  integrator: FractionalOperator | None = None,
                  differentiator: FractionalOperator | None = None,
                  d_filter_tc_s: float = 0.0, output_limit: float = math.inf,
                  anti_windup: str = 'clamping', tracking_gain: float = 0.0,
                  angular_measurement: bool = False):
-        self.dt_s = float(dt_s)
-        self.kp = float(kp)
-        self.ki = float(ki)
-        self.kd = float(kd)
-        if self.ki != 0.0 and integrator is None:
+        ki, kd = float(ki), float(kd)
+        if ki != 0.0 and integrator is None:
             raise GainsError('ki', ki, 'an integral gain needs an integrator operator')
-        if self.kd != 0.0 and differentiator is None:
+        if kd != 0.0 and differentiator is None:
             raise GainsError('kd', kd, 'a derivative gain needs a differentiator operator')
+        if anti_windup not in ANTI_WINDUP_CODES:
+            raise GainsError('anti_windup.mode', anti_windup,
+                             f'must be one of {", ".join(sorted(ANTI_WINDUP_CODES))}')
         # A zero gain removes the term, so e.g. a PID with ki = 0 runs exactly
         # the arithmetic of a PD (anti-windup cannot feed a dead integrator).
-        self._integ = integrator if self.ki != 0.0 else None
-        self._diff = differentiator if self.kd != 0.0 else None
-        self._filter_a = (1.0 - math.exp(-self.dt_s / d_filter_tc_s)
-                          if d_filter_tc_s > 0.0 else None)
-        self.output_limit = float(output_limit)
-        self._aw_mode = anti_windup
-        self._kt = float(tracking_gain)
-        self._angular = bool(angular_measurement)
-        self.reset()
+        integ = integrator if ki != 0.0 else None
+        diff = differentiator if kd != 0.0 else None
+        capacity = max([op.gl_capacity for op in (integ, diff) if op is not None], default=1)
+        record = np.zeros(1, loop_dtype(capacity))
+        row = record[0]
+        row.kp, row.ki, row.kd = float(kp), ki, kd
+        row.output_limit = float(output_limit)
+        row.anti_windup = ANTI_WINDUP_CODES[anti_windup]
+        row.tracking_gain = float(tracking_gain)
+        row.angular = bool(angular_measurement)
+        row.has_integrator = integ is not None
+        row.has_differentiator = diff is not None
+        row.has_filter = d_filter_tc_s > 0.0
+        row.filter_a = 1.0 - math.exp(-float(dt_s) / d_filter_tc_s) if d_filter_tc_s > 0 else 0.0
+        for name, op in (('integrator', integ), ('differentiator', diff)):
+            if op is not None:
+                copy_into(record[name], op.record)
+        row.first = True
+        self.dt_s = float(dt_s)
+        self._designs = (integ, diff)
+        self._bind(record, record.copy())
+
+    def _bind(self, record: np.ndarray, initial: np.ndarray) -> None:
+        self._record, self._initial = record, initial
+        self._row = record[0]
+
+    def bound_to(self, record: np.ndarray) -> 'AxisLoop':
+        """This loop as a view of ``record`` (a loop field of a cascade's record)."""
+        other = object.__new__(AxisLoop)
+        other.dt_s, other._designs = self.dt_s, self._designs
+        other._bind(record, self._initial)
+        return other
+
+    @property
+    def record(self) -> np.ndarray:
+        """The loop's record, shape (1,): gains, operators, state, last step."""
+        return self._record
 
     def reset(self) -> None:
         """Zero the integrator, derivative and filter state."""
-        if self._integ is not None:
-            self._integ.reset()
-        if self._diff is not None:
-            self._diff.reset()
-        self._excess = 0.0
-        self._first = True
-        self._y0 = self._y_prev = self._y_unwrapped = 0.0
-        self._d_filt = 0.0
-        self.last_output = self.last_unsaturated = 0.0
-        self.last_integral = self.last_derivative = 0.0
-
-    @property
-    def integrator(self) -> FractionalOperator | None:
-        """The integral operator in use (``None`` if ``ki == 0``)."""
-        return self._integ
-
-    @property
-    def differentiator(self) -> FractionalOperator | None:
-        """The derivative operator in use (``None`` if ``kd == 0``)."""
-        return self._diff
-
-    @property
-    def tracking_gain(self) -> float:
-        """Back-calculation gain ``kt``, integrator-input units per output unit."""
-        return self._kt
-
-    @property
-    def saturated(self) -> bool:
-        """Whether the last output was held at the limit."""
-        return self._excess != 0.0
+        copy_into(self._record, self._initial)
 
     def update(self, error: float, measurement: float) -> float:
         """One step.
@@ -226,43 +340,47 @@ class AxisLoop:
         float
             Saturated output.
         """
-        u = self.kp * error
-        if self._integ is not None:
-            v = self.ki * error
-            excess = self._excess
-            if excess != 0.0:
-                if self._aw_mode == 'back_calculation':
-                    v += self._kt * excess
-                elif self._aw_mode == 'clamping' and v * excess < 0.0:
-                    v = 0.0
-            i_term = self._integ.step(v)
-            self.last_integral = i_term
-            u += i_term
-        if self._diff is not None:
-            if self._first:
-                self._first = False
-                self._y0 = self._y_prev = measurement
-            if self._angular:
-                self._y_unwrapped += wrap_angle_rad(measurement - self._y_prev)
-                self._y_prev = measurement
-                d = self._diff.step(self._y_unwrapped)
-            else:
-                d = self._diff.step(measurement - self._y0)
-            a = self._filter_a
-            if a is not None:
-                self._d_filt = d = self._d_filt + a * (d - self._d_filt)
-            d_term = self.kd * d
-            self.last_derivative = d_term
-            u -= d_term
-        self.last_unsaturated = u
-        lim = self.output_limit
-        if u > lim:
-            u = lim
-        elif u < -lim:
-            u = -lim
-        self._excess = u - self.last_unsaturated
-        self.last_output = u
-        return u
+        return update_loop(self._record, 0, float(error), float(measurement))
+
+    def _operator(self, which: int, name: str) -> FractionalOperator | None:
+        design = self._designs[which]
+        return None if design is None else design.bound_to(self._record[name])
+
+    @property
+    def integrator(self) -> FractionalOperator | None:
+        """The integral operator in use (``None`` if ``ki == 0``), on the loop's state."""
+        return self._operator(0, 'integrator')
+
+    @property
+    def differentiator(self) -> FractionalOperator | None:
+        """The derivative operator in use (``None`` if ``kd == 0``), on the loop's state."""
+        return self._operator(1, 'differentiator')
+
+    kp = property(lambda self: float(self._row.kp), doc='Proportional gain.')
+    ki = property(lambda self: float(self._row.ki), doc='Integral gain.')
+    kd = property(lambda self: float(self._row.kd), doc='Derivative gain.')
+    output_limit = property(lambda self: float(self._row.output_limit),
+                            doc='Symmetric output limit (inf = none).')
+    tracking_gain = property(lambda self: float(self._row.tracking_gain),
+                             doc='Back-calculation gain ``kt``, integrator-input units per '
+                                 'output unit.')
+    last_output = property(lambda self: float(self._row.output), doc='Last saturated output.')
+    last_unsaturated = property(lambda self: float(self._row.unsaturated),
+                                doc='Last output before the limit.')
+    last_integral = property(lambda self: float(self._row.integral),
+                             doc='Last integral term.')
+    last_derivative = property(lambda self: float(self._row.derivative),
+                               doc='Last derivative term (subtracted).')
+
+    @property
+    def saturated(self) -> bool:
+        """Whether the last output was held at the limit."""
+        return bool(self._row.excess != 0.0)
+
+    @property
+    def gl_capacity(self) -> int:
+        """Samples of Grünwald-Letnikov memory its record holds (1 if none)."""
+        return gl_capacity(self._record)
 
 
 def _floats3(v) -> tuple[float, float, float]:
@@ -270,6 +388,14 @@ def _floats3(v) -> tuple[float, float, float]:
         v = v.tolist()
     a, b, c = v
     return float(a), float(b), float(c)
+
+
+def raise_for_status(status: int, what: str) -> None:
+    """The exception of a nonzero step status (``NonFinite*Error``, ``ValueError`` s)."""
+    if status == STATUS_NON_FINITE_INPUT:
+        raise NonFiniteInputError(f'{what}: non-finite setpoint, attitude or body rate')
+    raise NonFiniteOutputError(f'{what}: non-finite output (the controller state or the '
+                               f'thrust is not finite)')
 
 
 class CascadeAttitudeController:
@@ -283,15 +409,30 @@ class CascadeAttitudeController:
     dt_s : float, s
         Control period, fixed for the controller's life.
     angle_loops, rate_loops : sequence of 3 AxisLoop
-        (roll, pitch, yaw) angle loops and (x, y, z) body-rate loops.
+        (roll, pitch, yaw) angle loops and (x, y, z) body-rate loops; copied
+        into the controller's record (:attr:`record`), which
+        :attr:`angle_loops` and :attr:`rate_loops` then show.
     """
 
     def __init__(self, dt_s: float, angle_loops: Sequence[AxisLoop],
                  rate_loops: Sequence[AxisLoop]):
         self._dt_s = float(dt_s)
-        self._angle = tuple(angle_loops)
-        self._rate = tuple(rate_loops)
-        self._euler_rate_sp = self._body_rate_sp = (0.0, 0.0, 0.0)
+        loops = (tuple(angle_loops), tuple(rate_loops))
+        capacity = max(loop.gl_capacity for group in loops for loop in group)
+        record = np.zeros(1, attitude_dtype(capacity))
+        views = []
+        for name, group in zip(('angle', 'rate'), loops):
+            for k, loop in enumerate(group):
+                copy_into(record[name][:, k], loop.record)
+                views.append(loop.bound_to(record[name][:, k]))
+        self._angle, self._rate = tuple(views[:3]), tuple(views[3:])
+        self._record = record
+        self._initial = record.copy()
+
+    @property
+    def record(self) -> np.ndarray:
+        """The controller's attitude record, shape (1,) (:func:`.kernel.attitude_dtype`)."""
+        return self._record
 
     @property
     def dt_s(self) -> float:
@@ -301,12 +442,12 @@ class CascadeAttitudeController:
     @property
     def euler_rate_setpoint_rad_s(self) -> np.ndarray:
         """Last outer-loop output ``(phi_dot, theta_dot, psi_dot)``, rad/s, shape (3,)."""
-        return np.array(self._euler_rate_sp)
+        return self._record['euler_rate_setpoint_rad_s'][0].copy()
 
     @property
     def body_rate_setpoint_rad_s(self) -> np.ndarray:
         """Last body-rate setpoint ``(p, q, r)`` (Eq. 4 inverse), rad/s, ``base_link``, (3,)."""
-        return np.array(self._body_rate_sp)
+        return self._record['body_rate_setpoint_rad_s'][0].copy()
 
     @property
     def angle_loops(self) -> tuple[AxisLoop, AxisLoop, AxisLoop]:
@@ -320,13 +461,12 @@ class CascadeAttitudeController:
 
     def reset(self) -> None:
         """Clear every integrator, derivative and filter state."""
-        for loop in self._angle + self._rate:
-            loop.reset()
-        self._euler_rate_sp = self._body_rate_sp = (0.0, 0.0, 0.0)
+        for name in ('angle', 'rate', 'euler_rate_setpoint_rad_s', 'body_rate_setpoint_rad_s'):
+            copy_into(self._record[name], self._initial[name])
 
     def update(self, attitude_setpoint_rpy_rad, attitude_rpy_rad,
                body_rates_rad_s) -> np.ndarray:
-        """One control step (call every ``dt_s``).
+        """One control step (call every ``dt_s``): :func:`cascade_step`.
 
         Parameters
         ----------
@@ -346,27 +486,15 @@ class CascadeAttitudeController:
         ------
         NonFiniteInputError
             If any input is NaN or infinite (state is left unchanged).
+        NonFiniteOutputError
+            If a torque is not finite (a non-finite state).
         """
-        sp_phi, sp_theta, sp_psi = _floats3(attitude_setpoint_rpy_rad)
-        phi, theta, psi = _floats3(attitude_rpy_rad)
-        p, q, r = _floats3(body_rates_rad_s)
-        # One isfinite on the sum catches any NaN/inf (inf - inf is NaN).
-        if not math.isfinite(sp_phi + sp_theta + sp_psi + phi + theta + psi + p + q + r):
-            raise NonFiniteInputError(
-                f'non-finite input: setpoint {(sp_phi, sp_theta, sp_psi)}, '
-                f'attitude {(phi, theta, psi)}, rates {(p, q, r)}')
-        a_roll, a_pitch, a_yaw = self._angle
-        phi_dot = a_roll.update(wrap_angle_rad(sp_phi - phi), phi)
-        theta_dot = a_pitch.update(wrap_angle_rad(sp_theta - theta), theta)
-        psi_dot = a_yaw.update(wrap_angle_rad(sp_psi - psi), psi)
-        p_sp, q_sp, r_sp = _e_inverse(phi, theta, phi_dot, theta_dot, psi_dot)
-        r_x, r_y, r_z = self._rate
-        torque = np.array((r_x.update(p_sp - p, p),
-                           r_y.update(q_sp - q, q),
-                           r_z.update(r_sp - r, r)))
-        self._euler_rate_sp = (phi_dot, theta_dot, psi_dot)
-        self._body_rate_sp = (p_sp, q_sp, r_sp)
-        return torque
+        status, u2, u3, u4 = update_cascade(self._record, 0, *_floats3(attitude_setpoint_rpy_rad),
+                                            *_floats3(attitude_rpy_rad),
+                                            *_floats3(body_rates_rad_s))
+        if status != STATUS_OK:
+            raise_for_status(status, 'cascade')
+        return np.array((u2, u3, u4))
 
 
 class FOCascadeAttitudeController(CascadeAttitudeController):

@@ -5,7 +5,11 @@ Pure module (numpy/scipy only, no ROS). It realises the operators
 integral, ``alpha = -lambda``) and ``D^mu`` (fractional derivative,
 ``alpha = mu``) for a fixed sample time ``dt_s``. Every operator is a causal,
 linear, single-input single-output filter behind one small interface,
-:class:`FractionalOperator`:
+:class:`FractionalOperator`. Its design (the weights or sections, with
+scipy) is computed once, in Python, into an operator record
+(:func:`.kernel.operator_dtype`); one compiled function,
+:func:`operator_step`, runs every kind of operator on its record, for the
+loops of :mod:`.cascade` and for the operators used alone:
 
 ``step(x) -> y``
     advance one sample (plain Python floats in and out);
@@ -48,7 +52,10 @@ Methods
     samples (short-memory principle) kept in a ring buffer. First-order
     accurate in ``dt`` (its generating function is the backward difference
     ``((1 - z^-1)/dt)^alpha``). Cost per step: one ``L``-term dot product,
-    ``L`` floats (plus an ``L``-float mirror) of state. Default memory
+    ``L`` floats (plus an ``L``-float mirror) of state. The sum runs over
+    the window oldest first in four interleaved partial sums (``j mod 4``),
+    added pairwise at the end: a fixed order, so a step gives the same
+    floats compiled or not. Default memory
     2.5 s (1250 samples at 500 Hz). What it loses: below about ``2 pi / T``
     (``T = L dt``) the truncated sum is wrong: for ``D^0.5`` the error at
     1 rad/s is 1.39 dB / 5.2 degrees with a 1 s memory, 0.27 dB / 3.3
@@ -84,12 +91,17 @@ infinite memory.
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
-from abc import ABC, abstractmethod
 from typing import Sequence
 
+import numba
 import numpy as np
 from scipy import signal
+
+from fo_attitude_controller.kernel import (FRACTION_GL, FRACTION_NONE, FRACTION_SOS,
+                                           MAX_INTEGER_STEPS, MAX_SECTIONS, operator_dtype)
 
 METHODS = ('oustaloup', 'grunwald_letnikov')
 
@@ -109,8 +121,88 @@ def _check_dt(dt_s: float) -> float:
     return dt_s
 
 
-class FractionalOperator(ABC):
+# --------------------------------------------------------------------------
+# The step, compiled: every operator kind on its record
+# --------------------------------------------------------------------------
+
+@numba.njit(cache=True)
+def _gl_sum(op, x):
+    """Grünwald-Letnikov: push ``x`` into the ring; ``sum_j w_j x_{k-j}`` over the memory."""
+    memory = op.gl_memory
+    p = op.gl_position + 1
+    if p == memory:
+        p = 0
+    op.gl_position = p
+    history = op.gl_history
+    history[p] = x
+    history[p + memory] = x
+    weights = op.gl_weights
+    start = p + 1
+    # Four partial sums (independent chains, several times faster than one)
+    # in a fixed order, then added pairwise.
+    s0 = s1 = s2 = s3 = 0.0
+    j = 0
+    while j + 4 <= memory:
+        s0 += weights[j] * history[start + j]
+        s1 += weights[j + 1] * history[start + j + 1]
+        s2 += weights[j + 2] * history[start + j + 2]
+        s3 += weights[j + 3] * history[start + j + 3]
+        j += 4
+    while j < memory:
+        s0 += weights[j] * history[start + j]
+        j += 1
+    return (s0 + s1) + (s2 + s3)
+
+
+@numba.njit(cache=True)
+def operator_step(op, x):
+    """One sample ``x_k`` through the operator record ``op``; its output ``y_k``.
+
+    The exact integer part first (backward-Euler integrators or backward
+    differences, the classic PID's), then the fractional remainder:
+    Oustaloup's sections in transposed direct form II
+    (``y = b0 x + s1; s1 = b1 x - a1 y + s2; s2 = b2 x - a2 y``) or the
+    Grünwald-Letnikov sum.
+    """
+    n = op.integer_steps
+    dt = op.dt_s
+    state = op.integer_state
+    for k in range(-n):
+        x = state[k] + dt * x
+        state[k] = x
+    for k in range(n):
+        y = (x - state[k]) / dt
+        state[k] = x
+        x = y
+    if op.fraction == FRACTION_SOS:
+        c = op.sos
+        s = op.sos_state
+        for i in range(op.sections):
+            y = c[i, 0] * x + s[i, 0]
+            s[i, 0] = c[i, 1] * x - c[i, 3] * y + s[i, 1]
+            s[i, 1] = c[i, 2] * x - c[i, 4] * y
+            x = y
+    elif op.fraction == FRACTION_GL:
+        x = _gl_sum(op, x)
+    return x
+
+
+@numba.njit(cache=True)
+def step_operator(operators, i, x):
+    """:func:`operator_step` of row ``i`` of an operator record array."""
+    return operator_step(operators[i], x)
+
+
+# --------------------------------------------------------------------------
+# Operators: design in Python, state in a record
+# --------------------------------------------------------------------------
+
+class FractionalOperator:
     """A causal discrete-time approximation of ``s^order`` at a fixed ``dt_s``.
+
+    Subclasses design the operator and fill its record (:attr:`record`, a
+    length-1 array of :func:`.kernel.operator_dtype`); :meth:`step` runs it
+    with the compiled :func:`operator_step`, as the loops do.
 
     Attributes
     ----------
@@ -123,25 +215,49 @@ class FractionalOperator(ABC):
 
     order: float
     dt_s: float
+    _d0: float
+
+    def _new_record(self, integer_steps: int = 0, gl_capacity: int = 1) -> np.record:
+        """A zero record of this operator (its row), kept as :attr:`record`."""
+        self._record = np.zeros(1, operator_dtype(gl_capacity))
+        self._initial = None
+        row = self._record[0]
+        row.integer_steps = integer_steps
+        row.dt_s = self.dt_s
+        row.fraction = FRACTION_NONE
+        return row
+
+    def _designed(self) -> None:
+        self._initial = self._record.copy()
 
     @property
-    @abstractmethod
+    def record(self) -> np.ndarray:
+        """The operator's record, shape (1,): its design and its state."""
+        return self._record
+
+    def bound_to(self, record: np.ndarray) -> 'FractionalOperator':
+        """This design as an operator whose state is ``record`` (a loop's field, say)."""
+        other = copy.copy(self)
+        other._record = record
+        return other
+
+    @property
     def feedthrough(self) -> float:
         """Direct gain ``d0``: ``step(x) == d0 * x + free_response()``."""
+        return self._d0
 
-    @abstractmethod
     def step(self, x: float) -> float:
         """Consume input sample ``x_k``; return output ``y_k``."""
+        return step_operator(self._record, 0, float(x))
 
-    @abstractmethod
     def free_response(self) -> float:
         """Output of the next step for a zero input; state is not changed."""
+        return step_operator(self._record.copy(), 0, 0.0)
 
-    @abstractmethod
     def reset(self) -> None:
         """Forget all past input (zero initial conditions)."""
+        self._record[...] = self._initial
 
-    @abstractmethod
     def frequency_response(self, omega_rad_s) -> np.ndarray:
         """Discrete response ``H(exp(j omega dt_s))``.
 
@@ -154,10 +270,16 @@ class FractionalOperator(ABC):
         -------
         ndarray of complex, shape (n,)
         """
+        raise NotImplementedError
 
-    @abstractmethod
     def describe(self) -> str:
         """One line: method, order, band or memory, cost per step."""
+        raise NotImplementedError
+
+    @property
+    def gl_capacity(self) -> int:
+        """Samples of Grünwald-Letnikov memory its record holds (1 if none)."""
+        return self._record.dtype['gl_weights'].shape[0]
 
     def _z_inv(self, omega_rad_s) -> np.ndarray:
         return np.exp(-1j * np.asarray(omega_rad_s, dtype=float) * self.dt_s)
@@ -169,19 +291,9 @@ class Identity(FractionalOperator):
     def __init__(self, dt_s: float):
         self.order = 0.0
         self.dt_s = _check_dt(dt_s)
-
-    @property
-    def feedthrough(self) -> float:
-        return 1.0
-
-    def step(self, x: float) -> float:
-        return x
-
-    def free_response(self) -> float:
-        return 0.0
-
-    def reset(self) -> None:
-        pass
+        self._d0 = 1.0
+        self._new_record()
+        self._designed()
 
     def frequency_response(self, omega_rad_s) -> np.ndarray:
         return np.ones_like(self._z_inv(omega_rad_s))
@@ -200,21 +312,9 @@ class BackwardEulerIntegrator(FractionalOperator):
     def __init__(self, dt_s: float):
         self.order = -1.0
         self.dt_s = _check_dt(dt_s)
-        self._y = 0.0
-
-    @property
-    def feedthrough(self) -> float:
-        return self.dt_s
-
-    def step(self, x: float) -> float:
-        self._y = y = self._y + self.dt_s * x
-        return y
-
-    def free_response(self) -> float:
-        return self._y
-
-    def reset(self) -> None:
-        self._y = 0.0
+        self._d0 = self.dt_s
+        self._new_record(integer_steps=-1)
+        self._designed()
 
     def frequency_response(self, omega_rad_s) -> np.ndarray:
         return self.dt_s / (1.0 - self._z_inv(omega_rad_s))
@@ -233,22 +333,9 @@ class BackwardDifference(FractionalOperator):
     def __init__(self, dt_s: float):
         self.order = 1.0
         self.dt_s = _check_dt(dt_s)
-        self._x_prev = 0.0
-
-    @property
-    def feedthrough(self) -> float:
-        return 1.0 / self.dt_s
-
-    def step(self, x: float) -> float:
-        y = (x - self._x_prev) / self.dt_s
-        self._x_prev = x
-        return y
-
-    def free_response(self) -> float:
-        return -self._x_prev / self.dt_s
-
-    def reset(self) -> None:
-        self._x_prev = 0.0
+        self._d0 = 1.0 / self.dt_s
+        self._new_record(integer_steps=1)
+        self._designed()
 
     def frequency_response(self, omega_rad_s) -> np.ndarray:
         return (1.0 - self._z_inv(omega_rad_s)) / self.dt_s
@@ -258,7 +345,13 @@ class BackwardDifference(FractionalOperator):
 
 
 class ChainOperator(FractionalOperator):
-    """Series connection ``y = op_n(... op_1(x))``; the order is the sum."""
+    """Series connection ``y = op_n(... op_1(x))``; the order is the sum.
+
+    The record runs it as one operator, so the chain is: integer operators
+    of one kind (integrators or differences, at most
+    :data:`~.kernel.MAX_INTEGER_STEPS`), input side first, then at most one
+    fractional operator (what :func:`make_operator` builds).
+    """
 
     def __init__(self, operators: Sequence[FractionalOperator]):
         if not operators:
@@ -270,31 +363,33 @@ class ChainOperator(FractionalOperator):
         self.dt_s = operators[0].dt_s
         self.order = float(sum(op.order for op in operators))
         self._d0 = math.prod(op.feedthrough for op in operators)
+        steps = 0
+        fraction = None
+        for op in self._ops:
+            n = int(op.record[0].integer_steps)
+            if fraction is not None or (n and steps and (n > 0) != (steps > 0)):
+                raise FractionalOperatorError(
+                    'a chain is integer operators of one kind, then one fractional operator; '
+                    f'got {self.describe()}')
+            steps += n
+            if op.record[0].fraction != FRACTION_NONE:
+                fraction = op
+        if abs(steps) > MAX_INTEGER_STEPS:
+            raise FractionalOperatorError(f'at most {MAX_INTEGER_STEPS} integer steps in a chain, '
+                                          f'got {abs(steps)}')
+        self._new_record(steps, fraction.gl_capacity if fraction is not None else 1)
+        if fraction is not None:
+            row = self._record[0]
+            src = fraction.record[0]
+            for name in ('fraction', 'sections', 'sos', 'sos_state', 'gl_memory',
+                         'gl_weights', 'gl_position', 'gl_history'):
+                row[name] = src[name]
+        self._designed()
 
     @property
     def operators(self) -> tuple[FractionalOperator, ...]:
-        """The chained operators, input side first."""
+        """The chained operators' designs, input side first (the chain steps its own record)."""
         return self._ops
-
-    @property
-    def feedthrough(self) -> float:
-        return self._d0
-
-    def step(self, x: float) -> float:
-        for op in self._ops:
-            x = op.step(x)
-        return x
-
-    def free_response(self) -> float:
-        # y_i = d_i y_{i-1} + f_i, so the zero-input response composes as:
-        f = 0.0
-        for op in self._ops:
-            f = op.feedthrough * f + op.free_response()
-        return f
-
-    def reset(self) -> None:
-        for op in self._ops:
-            op.reset()
 
     def frequency_response(self, omega_rad_s) -> np.ndarray:
         h = np.ones_like(self._z_inv(omega_rad_s))
@@ -337,8 +432,10 @@ def oustaloup_zpk(order: float, low_rad_s: float, high_rad_s: float,
     if not (0.0 < low_rad_s < high_rad_s and math.isfinite(high_rad_s)):
         raise FractionalOperatorError(
             f'Oustaloup band must satisfy 0 < low < high < inf, got [{low_rad_s}, {high_rad_s}]')
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 20:
-        raise FractionalOperatorError(f'Oustaloup N must be an integer in [1, 20], got {n!r}')
+    if (isinstance(n, bool) or not isinstance(n, (int, np.integer))
+            or not 1 <= n <= MAX_SECTIONS - 1):
+        raise FractionalOperatorError(
+            f'Oustaloup N must be an integer in [1, {MAX_SECTIONS - 1}], got {n!r}')
     k = np.arange(-n, n + 1, dtype=float)
     m = 2 * n + 1
     ratio = high_rad_s / low_rad_s
@@ -373,6 +470,16 @@ def tustin_zpk(zeros, poles, gain: float, dt_s: float,
     return z_d, p_d, k_d
 
 
+@functools.lru_cache(maxsize=256)
+def _oustaloup_sos(order: float, dt_s: float, band_rad_s: tuple[float, float], n: int,
+                   prewarp_rad_s: float | None) -> np.ndarray:
+    """The sections of an Oustaloup design (cached: the tuner designs the same orders again)."""
+    z, p, k = oustaloup_zpk(order, *band_rad_s, n)
+    sos = signal.zpk2sos(*tustin_zpk(z, p, k, dt_s, prewarp_rad_s))
+    sos.flags.writeable = False
+    return sos
+
+
 class OustaloupOperator(FractionalOperator):
     """Oustaloup ``s^order`` over ``[wb, wh]``, Tustin, run as SOS.
 
@@ -394,9 +501,9 @@ class OustaloupOperator(FractionalOperator):
 
     Notes
     -----
-    The sections (``scipy.signal.zpk2sos``, computed once) are run here in
-    transposed direct form II on Python floats: per step, per section,
-    ``y = b0 x + s1; s1 = b1 x - a1 y + s2; s2 = b2 x - a2 y``.
+    The sections (``scipy.signal.zpk2sos``, computed once) are run by
+    :func:`operator_step` in transposed direct form II: per step, per
+    section, ``y = b0 x + s1; s1 = b1 x - a1 y + s2; s2 = b2 x - a2 y``.
     """
 
     def __init__(self, order: float, dt_s: float,
@@ -407,47 +514,22 @@ class OustaloupOperator(FractionalOperator):
         self.band_rad_s = (float(band_rad_s[0]), float(band_rad_s[1]))
         self.n = n
         self.prewarp_rad_s = prewarp_rad_s or None
-        z, p, k = oustaloup_zpk(self.order, *self.band_rad_s, n)
-        z_d, p_d, k_d = tustin_zpk(z, p, k, self.dt_s, self.prewarp_rad_s)
-        sos = signal.zpk2sos(z_d, p_d, k_d)
-        # a0 == 1 after zpk2sos; keep (b0, b1, b2, a1, a2) as plain floats.
-        self.sos = sos
+        # a0 == 1 after zpk2sos; the record keeps (b0, b1, b2, a1, a2).
+        self.sos = sos = _oustaloup_sos(self.order, self.dt_s, self.band_rad_s, n,
+                                        self.prewarp_rad_s).copy()
         self._coeffs = tuple(tuple(float(v) for v in (s[0], s[1], s[2], s[4], s[5]))
                              for s in sos)
         self._d0 = math.prod(c[0] for c in self._coeffs)
-        self._state = [0.0] * (2 * len(self._coeffs))
-
-    @property
-    def feedthrough(self) -> float:
-        return self._d0
+        row = self._new_record()
+        row.fraction = FRACTION_SOS
+        row.sections = len(self._coeffs)
+        row.sos[:len(self._coeffs)] = self._coeffs
+        self._designed()
 
     @property
     def dc_gain(self) -> float:
         """Gain at z = 1 (``wb^order`` up to discretisation), dimensionless."""
         return float(np.real(self._sos_response(np.array([1.0 + 0j]))[0]))
-
-    def step(self, x: float) -> float:
-        s = self._state
-        i = 0
-        for b0, b1, b2, a1, a2 in self._coeffs:
-            y = b0 * x + s[i]
-            s[i] = b1 * x - a1 * y + s[i + 1]
-            s[i + 1] = b2 * x - a2 * y
-            x = y
-            i += 2
-        return x
-
-    def free_response(self) -> float:
-        s = self._state
-        x = 0.0
-        i = 0
-        for b0, _b1, _b2, _a1, _a2 in self._coeffs:
-            x = b0 * x + s[i]
-            i += 2
-        return x
-
-    def reset(self) -> None:
-        self._state = [0.0] * len(self._state)
 
     def _sos_response(self, z: np.ndarray) -> np.ndarray:
         zi = 1.0 / z
@@ -515,9 +597,9 @@ class GrunwaldLetnikovOperator(FractionalOperator):
     Notes
     -----
     The ring buffer is stored twice (``buf[i]`` and ``buf[i + L]``), so the
-    last ``L`` samples are always one contiguous slice, oldest first, and a
-    step is two stores plus one ``numpy.dot`` with the reversed, pre-scaled
-    weights: O(L) flops, no allocation of the buffer.
+    last ``L`` samples are always one contiguous window, oldest first, and a
+    step is two stores plus one ``L``-term sum with the reversed, pre-scaled
+    weights: O(L) flops, no allocation.
     """
 
     def __init__(self, order: float, dt_s: float, memory_samples: int):
@@ -531,41 +613,17 @@ class GrunwaldLetnikovOperator(FractionalOperator):
         self.weights = gl_weights(self.order, L)
         scale = self.dt_s ** (-self.order)
         self._w_rev = np.ascontiguousarray((self.weights * scale)[::-1])
-        self._w_rev_past = np.ascontiguousarray(self._w_rev[:-1])
         self._d0 = float(self._w_rev[-1])
-        self._buf = np.zeros(2 * L)
-        self._pos = 0
+        row = self._new_record(gl_capacity=L)
+        row.fraction = FRACTION_GL
+        row.gl_memory = L
+        row.gl_weights[:] = self._w_rev
+        self._designed()
 
     @property
     def memory_s(self) -> float:
         """Memory length ``L dt_s``, s."""
         return self.memory_samples * self.dt_s
-
-    @property
-    def feedthrough(self) -> float:
-        return self._d0
-
-    def step(self, x: float) -> float:
-        L = self.memory_samples
-        p = self._pos + 1
-        if p == L:
-            p = 0
-        self._pos = p
-        buf = self._buf
-        buf[p] = x
-        buf[p + L] = x
-        return float(self._w_rev.dot(buf[p + 1:p + 1 + L]))
-
-    def free_response(self) -> float:
-        L = self.memory_samples
-        if L == 1:
-            return 0.0
-        p = self._pos
-        return float(self._w_rev_past.dot(self._buf[p + 2:p + 1 + L]))
-
-    def reset(self) -> None:
-        self._buf[:] = 0.0
-        self._pos = 0
 
     def frequency_response(self, omega_rad_s) -> np.ndarray:
         z_inv = self._z_inv(omega_rad_s)
@@ -578,7 +636,7 @@ class GrunwaldLetnikovOperator(FractionalOperator):
 
     def describe(self) -> str:
         return (f'Grunwald-Letnikov D^{self.order:g}, memory {self.memory_samples} samples '
-                f'({self.memory_s:g} s), {self.memory_samples}-term dot/step')
+                f'({self.memory_s:g} s), {self.memory_samples}-term sum/step')
 
 
 # --------------------------------------------------------------------------
