@@ -223,6 +223,11 @@ def rate_loops_saturated(att):
 # Python classes: configuration, records, diagnostics
 # --------------------------------------------------------------------------
 
+def _field(name: str, doc: str) -> property:
+    """A float field of a loop's record, read-only."""
+    return property(lambda self: float(self._record[0][name]), doc=doc)
+
+
 class AxisLoop:
     """One loop of one axis: ``u = sat(kp e + I(e) - kd F(s) D(y))``.
 
@@ -303,17 +308,13 @@ class AxisLoop:
         row.first = True
         self.dt_s = float(dt_s)
         self._designs = (integ, diff)
-        self._bind(record, record.copy())
-
-    def _bind(self, record: np.ndarray, initial: np.ndarray) -> None:
-        self._record, self._initial = record, initial
-        self._row = record[0]
+        self._record, self._initial = record, record.copy()
 
     def bound_to(self, record: np.ndarray) -> 'AxisLoop':
         """This loop as a view of ``record`` (a loop field of a cascade's record)."""
         other = object.__new__(AxisLoop)
-        other.dt_s, other._designs = self.dt_s, self._designs
-        other._bind(record, self._initial)
+        other.dt_s, other._designs, other._initial = self.dt_s, self._designs, self._initial
+        other._record = record
         return other
 
     @property
@@ -356,26 +357,21 @@ class AxisLoop:
         """The derivative operator in use (``None`` if ``kd == 0``), on the loop's state."""
         return self._operator(1, 'differentiator')
 
-    kp = property(lambda self: float(self._row.kp), doc='Proportional gain.')
-    ki = property(lambda self: float(self._row.ki), doc='Integral gain.')
-    kd = property(lambda self: float(self._row.kd), doc='Derivative gain.')
-    output_limit = property(lambda self: float(self._row.output_limit),
-                            doc='Symmetric output limit (inf = none).')
-    tracking_gain = property(lambda self: float(self._row.tracking_gain),
-                             doc='Back-calculation gain ``kt``, integrator-input units per '
-                                 'output unit.')
-    last_output = property(lambda self: float(self._row.output), doc='Last saturated output.')
-    last_unsaturated = property(lambda self: float(self._row.unsaturated),
-                                doc='Last output before the limit.')
-    last_integral = property(lambda self: float(self._row.integral),
-                             doc='Last integral term.')
-    last_derivative = property(lambda self: float(self._row.derivative),
-                               doc='Last derivative term (subtracted).')
+    kp = _field('kp', 'Proportional gain.')
+    ki = _field('ki', 'Integral gain.')
+    kd = _field('kd', 'Derivative gain.')
+    output_limit = _field('output_limit', 'Symmetric output limit (inf = none).')
+    tracking_gain = _field('tracking_gain', 'Back-calculation gain ``kt``, integrator-input '
+                           'units per output unit.')
+    last_output = _field('output', 'Last saturated output.')
+    last_unsaturated = _field('unsaturated', 'Last output before the limit.')
+    last_integral = _field('integral', 'Last integral term.')
+    last_derivative = _field('derivative', 'Last derivative term (subtracted).')
 
     @property
     def saturated(self) -> bool:
         """Whether the last output was held at the limit."""
-        return bool(self._row.excess != 0.0)
+        return bool(self._record[0].excess != 0.0)
 
     @property
     def gl_capacity(self) -> int:
@@ -420,12 +416,10 @@ class CascadeAttitudeController:
         loops = (tuple(angle_loops), tuple(rate_loops))
         capacity = max(loop.gl_capacity for group in loops for loop in group)
         record = np.zeros(1, attitude_dtype(capacity))
-        views = []
         for name, group in zip(('angle', 'rate'), loops):
             for k, loop in enumerate(group):
                 copy_into(record[name][:, k], loop.record)
-                views.append(loop.bound_to(record[name][:, k]))
-        self._angle, self._rate = tuple(views[:3]), tuple(views[3:])
+        self._loops = loops
         self._record = record
         self._initial = record.copy()
 
@@ -449,15 +443,19 @@ class CascadeAttitudeController:
         """Last body-rate setpoint ``(p, q, r)`` (Eq. 4 inverse), rad/s, ``base_link``, (3,)."""
         return self._record['body_rate_setpoint_rad_s'][0].copy()
 
+    def _loop_views(self, group: int, name: str) -> tuple[AxisLoop, AxisLoop, AxisLoop]:
+        return tuple(loop.bound_to(self._record[name][:, k])
+                     for k, loop in enumerate(self._loops[group]))
+
     @property
     def angle_loops(self) -> tuple[AxisLoop, AxisLoop, AxisLoop]:
-        """Outer loops (roll, pitch, yaw)."""
-        return self._angle
+        """Outer loops (roll, pitch, yaw), on the controller's record."""
+        return self._loop_views(0, 'angle')
 
     @property
     def rate_loops(self) -> tuple[AxisLoop, AxisLoop, AxisLoop]:
-        """Inner loops (p, q, r)."""
-        return self._rate
+        """Inner loops (p, q, r), on the controller's record."""
+        return self._loop_views(1, 'rate')
 
     def reset(self) -> None:
         """Clear every integrator, derivative and filter state."""

@@ -66,9 +66,15 @@ def failsafe_hover_thrust_n(values: Mapping[str, Any], vehicle, source: str) -> 
 def build_attitude_stage(values: Mapping[str, Any], dt_s: float) -> AttitudeStage:
     """The controller and its setpoint handling from resolved parameter values."""
     if values['controller'] == 'fopid':
-        controller = FOCascadeAttitudeController(
-            fo_gains_from_mapping(_section(values, 'fopid')), dt_s)
+        gains = fo_gains_from_mapping(_section(values, 'fopid'))
     else:
-        controller = PIDCascadeAttitudeController(
-            pid_gains_from_mapping(_section(values, 'pid')), dt_s)
-    return AttitudeStage(controller, values['setpoint_timeout_s'])
+        gains = pid_gains_from_mapping(_section(values, 'pid'))
+    return attitude_stage_of(gains, dt_s, values['setpoint_timeout_s'])
+
+
+def attitude_stage_of(gains: FOAttitudeGains | PIDAttitudeGains, dt_s: float,
+                      setpoint_timeout_s: float) -> AttitudeStage:
+    """A fresh stage of ``gains``: the FO cascade for FOAttitudeGains, else the PID (dt_s s)."""
+    cls = (FOCascadeAttitudeController if isinstance(gains, FOAttitudeGains)
+           else PIDCascadeAttitudeController)
+    return AttitudeStage(cls(gains, dt_s), setpoint_timeout_s)

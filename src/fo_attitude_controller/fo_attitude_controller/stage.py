@@ -125,7 +125,6 @@ class AttitudeStage:
                  hover_thrust_n: Optional[float] = None):
         self.controller = controller
         self.record = controller.record
-        self._row = self.record[0]
         self.setpoint_timeout_ns = int(round(setpoint_timeout_s * 1e9))
         self.hover_thrust_n = hover_thrust_n
         # Load (or compile) the kernel now, on a scratch copy: never inside a tick.
@@ -135,21 +134,21 @@ class AttitudeStage:
     @property
     def setpoint_timeout_ns(self) -> int:
         """Setpoints older than this are stale, ns."""
-        return int(self._row.setpoint_timeout_ns)
+        return int(self.record[0].setpoint_timeout_ns)
 
     @setpoint_timeout_ns.setter
     def setpoint_timeout_ns(self, value: int) -> None:
-        self._row.setpoint_timeout_ns = value
+        self.record[0].setpoint_timeout_ns = value
 
     @property
     def hover_thrust_n(self) -> Optional[float]:
         """The failsafe thrust, N, or None (the last valid thrust setpoint)."""
-        return float(self._row.hover_thrust_n) if self._row.has_hover_thrust else None
+        return float(self.record[0].hover_thrust_n) if self.record[0].has_hover_thrust else None
 
     @hover_thrust_n.setter
     def hover_thrust_n(self, thrust_n: Optional[float]) -> None:
-        self._row.has_hover_thrust = thrust_n is not None
-        self._row.hover_thrust_n = 0.0 if thrust_n is None else float(thrust_n)
+        self.record[0].has_hover_thrust = thrust_n is not None
+        self.record[0].hover_thrust_n = 0.0 if thrust_n is None else float(thrust_n)
 
     def set_hover_thrust(self, thrust_n: float) -> None:
         """Set the failsafe thrust, N: m_hat g of the newest mass estimate (or nominal)."""

@@ -1,23 +1,26 @@
-"""fo_attitude_controller.kernel against the AttitudeStage of real offline runs.
+"""The attitude stage's compiled step on rows of a batch, with the inputs of real offline runs.
 
 Each recording flies an :class:`~quad_sim.engine.OfflineRun` with the stage's
-``step`` and ``set_hover_thrust`` logged; the kernel, packed from a copy of
-the stage taken before the run (or mid-run), replays the logged calls and
-must give equal wrenches (``==``, and even the sign of a zero) and failsafe
-flags.
+``step`` and ``set_hover_thrust`` logged. The stage's step *is*
+:func:`fo_attitude_controller.stage.attitude_step` on its record, so what is
+checked here is what a batch adds: rows of different sizes (Grünwald-Letnikov
+memories) padded into one array fly as each stage alone, the watchdog on
+missing and stale setpoints, and the status a non-finite value returns.
 """
 
 import copy
 import functools
+import math
 import time
 
 import numba
 import numpy as np
 import pytest
 
-from fo_attitude_controller import kernel
-from fo_attitude_controller.cascade import NonFiniteInputError
-from fo_attitude_controller.fractional import FractionalOperator
+from fo_attitude_controller.cascade import NonFiniteInputError, NonFiniteOutputError
+from fo_attitude_controller.kernel import (STATUS_NON_FINITE_INPUT, STATUS_NON_FINITE_OUTPUT,
+                                           gl_capacity, stacked)
+from fo_attitude_controller.stage import attitude_step, set_hover_thrust
 from quad_common.config import load_vehicle
 from quad_sim.engine import OfflineRun
 from quad_sim.scenario import load_scenario
@@ -25,27 +28,17 @@ from quad_sim.scenario import load_scenario
 # name -> (scenario, controller set, duration s, attitude_controller overrides)
 CONFIGS = {
     'fo_ib': ('constant_mass', 'fo_ib', 3.0, {}),
-    # The first drop is at 10 s: 10.6 s see the mass change and the hover thrust follow.
-    'fo_ib_airdrop': ('airdrop', 'fo_ib', 10.6, {}),
     'pid': ('constant_mass', 'pid', 3.0, {}),
-    'pid_airdrop': ('airdrop', 'pid', 10.6, {}),
     'gl': ('constant_mass', 'fo_ib', 3.0, {'fopid.fractional.method': 'grunwald_letnikov'}),
-    # Integer orders (backward Euler alone, backward difference alone), a short memory.
-    'gl_short_integer': ('constant_mass', 'fo_ib', 3.0, {
-        'fopid.fractional.method': 'grunwald_letnikov', 'fopid.fractional.gl_memory_s': 0.3,
-        'fopid.roll_angle.lambda': 1.0, 'fopid.pitch_rate.mu': 1.0,
-        'fopid.anti_windup.mode': 'back_calculation'}),
-    # One sample of memory: numpy's dot of one-element vectors is a plain product.
-    'gl_one_sample': ('constant_mass', 'fo_ib', 3.0, {
-        'fopid.fractional.method': 'grunwald_letnikov', 'fopid.fractional.gl_memory_s': 0.002}),
     # Fewer sections, prewarped; lambda > 1 chains the integrator and the sections.
     'oustaloup_n3': ('airdrop', 'fo_ib', 3.0, {
         'fopid.fractional.oustaloup_n': 3, 'fopid.fractional.oustaloup_prewarp_rad_s': 50.0,
         'fopid.roll_angle.lambda': 1.3, 'fopid.anti_windup.mode': 'none'}),
-    # Derivative on the measured (unwrapped) angle, filtered; back-calculation.
-    'pid_angle_derivative': ('constant_mass', 'pid', 3.0, {
-        'pid.roll_angle.kd': 0.05, 'pid.roll_angle.d_filter_tc_s': 0.01,
-        'pid.yaw_angle.kd': 0.02, 'pid.anti_windup.mode': 'back_calculation'}),
+    # A short memory, integer orders, back-calculation.
+    'gl_short_integer': ('constant_mass', 'fo_ib', 3.0, {
+        'fopid.fractional.method': 'grunwald_letnikov', 'fopid.fractional.gl_memory_s': 0.3,
+        'fopid.roll_angle.lambda': 1.0, 'fopid.pitch_rate.mu': 1.0,
+        'fopid.anti_windup.mode': 'back_calculation'}),
 }
 
 
@@ -59,7 +52,7 @@ def recording(name):
     stage = run.stages.attitude
     before = copy.deepcopy(stage)
     calls = []
-    step, set_hover_thrust = stage.step, stage.set_hover_thrust
+    step, set_hover = stage.step, stage.set_hover_thrust
 
     def logged_step(*args):
         out = step(*args)
@@ -67,7 +60,7 @@ def recording(name):
         return out
 
     def logged_set_hover_thrust(thrust_n):
-        set_hover_thrust(thrust_n)
+        set_hover(thrust_n)
         calls.append(('hover', thrust_n, None))
 
     stage.step, stage.set_hover_thrust = logged_step, logged_set_hover_thrust
@@ -75,35 +68,19 @@ def recording(name):
     return before, calls
 
 
+def fresh_stage(name):
+    stage = copy.deepcopy(recording(name)[0])
+    assert stage.controller.record is stage.record      # one record, shared
+    return stage
+
+
 def kernel_args(stamp_ns, odometry, attitude_sp, thrust_sp):
-    """attitude_step's arguments (before ``out4``) for one AttitudeStage.step call."""
-    odom13 = np.array([v for part in odometry for v in part], dtype=np.float64)
+    """attitude_step's arguments after (records, i) for one AttitudeStage.step call."""
+    _, (qx, qy, qz, qw), _, (p, q, r) = odometry
     a_stamp, (roll, pitch, yaw) = attitude_sp if attitude_sp is not None else (0, (0.0,) * 3)
     t_stamp, thrust = thrust_sp if thrust_sp is not None else (0, 0.0)
-    return (stamp_ns, odom13, attitude_sp is not None, a_stamp, roll, pitch, yaw,
-            thrust_sp is not None, t_stamp, thrust)
-
-
-def same_bits(kernel_result, python_output):
-    """Whether (wrench, failsafe) are identical, down to the sign of a zero."""
-    wrench, failsafe = kernel_result
-    return (failsafe == python_output.failsafe
-            and np.array(wrench).tobytes() == np.array(python_output.wrench).tobytes())
-
-
-def replay(params, state, calls):
-    """Feed ``calls`` to the kernel; the mismatches [(index, kernel, python)]."""
-    out = np.empty(4)
-    mismatches = []
-    for i, (kind, args, expected) in enumerate(calls):
-        if kind == 'hover':
-            kernel.set_hover_thrust(params, state, args)
-            continue
-        failsafe = kernel.attitude_step(params, state, *kernel_args(*args), out)
-        got = (tuple(out.tolist()), failsafe)
-        if not same_bits(got, expected):
-            mismatches.append((i, got, (expected.wrench, expected.failsafe)))
-    return mismatches
+    return (stamp_ns, qx, qy, qz, qw, float(p), float(q), float(r), attitude_sp is not None,
+            a_stamp, roll, pitch, yaw, thrust_sp is not None, t_stamp, thrust)
 
 
 def python_calls(stage, calls):
@@ -116,30 +93,6 @@ def python_calls(stage, calls):
         else:
             out.append((kind, args, stage.step(*args)))
     return out
-
-
-def steps(calls):
-    return sum(kind == 'step' for kind, _, _ in calls)
-
-
-@pytest.mark.parametrize('name', list(CONFIGS))
-def test_kernel_replays_the_offline_run(name):
-    before, calls = recording(name)
-    params, state = kernel.pack_attitude(before)
-    assert replay(params, state, calls)[:3] == []
-    assert steps(calls) >= 1500
-
-
-@pytest.mark.parametrize('name', ['fo_ib', 'pid', 'gl', 'oustaloup_n3'])
-def test_pack_mid_run_continues_identically(name):
-    before, calls = recording(name)
-    ticks = [i for i, (kind, _, _) in enumerate(calls) if kind == 'step']
-    # After 1333 ticks the 1250-sample GL rings have wrapped.
-    for n in (ticks[333], ticks[1333]):
-        stage = copy.deepcopy(before)
-        python_calls(stage, calls[:n])
-        params, state = kernel.pack_attitude(stage)
-        assert replay(params, state, calls[n:])[:3] == []
 
 
 def with_setpoints_missing_and_stale(calls, timeout_ns):
@@ -170,76 +123,78 @@ def with_setpoints_missing_and_stale(calls, timeout_ns):
 
 @pytest.mark.parametrize('name', ['fo_ib', 'pid', 'gl'])
 def test_failsafe_without_and_with_stale_setpoints(name):
-    before, calls = recording(name)
-    stage = copy.deepcopy(before)
+    stage = fresh_stage(name)
     stage.hover_thrust_n = None       # as build_attitude_stage leaves it
-    inputs = with_setpoints_missing_and_stale(calls, stage.setpoint_timeout_ns)
-    params, state = kernel.pack_attitude(stage)
-    expected = python_calls(stage, inputs)
-    flags = [out.failsafe for kind, _, out in expected if kind == 'step']
+    timeout_ns = stage.setpoint_timeout_ns
+    inputs = with_setpoints_missing_and_stale(recording(name)[1], timeout_ns)
+    outputs = [(args, out) for kind, args, out in python_calls(stage, inputs) if kind == 'step']
+    flags = [out.failsafe for _, out in outputs]
     assert all(flags[:60]) and not all(flags[60:300]) and any(flags[60:300])
-    assert replay(params, state, expected)[:3] == []
+    for k in range(60, 300):
+        (stamp_ns, _, attitude_sp, thrust_sp), out = outputs[k]
+        assert out.failsafe == (stamp_ns - min(attitude_sp[0], thrust_sp[0]) > timeout_ns)
+    # Before any hover thrust the failsafe holds the last thrust setpoint (0 without one).
+    assert outputs[0][1].wrench[0] == 0.0
+    assert outputs[30][1].wrench[0] == 0.0
+    assert outputs[50][1].wrench[0] == outputs[50][0][3][1]
 
 
-def test_two_vehicles_in_one_batch():
-    # Oustaloup (6 and 4 sections, a chained integrator) and GL (1250 samples):
-    # rows of different lengths, zero-padded into one array.
-    names = ('fo_ib', 'oustaloup_n3', 'gl', 'pid')
-    packed = [kernel.pack_attitude(recording(n)[0]) for n in names]
-    assert len({len(p) for p, _ in packed}) == len(names)
-    params = kernel.stack_rows([p for p, _ in packed])
-    state = kernel.stack_rows([s for _, s in packed])
+def test_rows_of_different_sizes_fly_as_each_stage_alone():
+    # Oustaloup (6 and 4 sections, a chained integrator), GL (1250 and 150
+    # samples) and PID: records of two GL capacities padded into one array.
+    names = ('fo_ib', 'oustaloup_n3', 'gl', 'gl_short_integer', 'pid')
+    stages = [fresh_stage(n) for n in names]
+    assert len({gl_capacity(s.record) for s in stages}) == 3
+    records = stacked([s.record for s in stages])
+    assert gl_capacity(records) == 1250
     calls = [recording(n)[1] for n in names]
-    out = np.empty(4)
     for i in range(min(len(c) for c in calls)):
         for row, row_calls in enumerate(calls):
             kind, args, expected = row_calls[i]
             if kind == 'hover':
-                kernel.set_hover_thrust(params[row], state[row], args)
+                set_hover_thrust(records[row], args)
                 continue
-            failsafe = kernel.attitude_step(params[row], state[row], *kernel_args(*args), out)
-            assert same_bits((tuple(out.tolist()), failsafe), expected)
+            status, failsafe, *wrench = attitude_step(records, row, *kernel_args(*args))
+            assert status == 0
+            assert (tuple(wrench), failsafe) == (expected.wrench, expected.failsafe)
 
 
-def test_non_finite_input_raises_and_leaves_the_state():
-    before, calls = recording('fo_ib')
-    params, state = kernel.pack_attitude(before)
-    args = list(kernel_args(*calls[1][1]))
-    args[1] = args[1].copy()
-    args[1][11] = np.nan
-    kept = state.copy()
+def test_non_finite_input_returns_a_status_and_leaves_the_state():
+    stage = fresh_stage('fo_ib')
+    first = next(args for kind, args, _ in recording('fo_ib')[1] if kind == 'step')
+    args = list(kernel_args(*first))
+    args[6] = math.nan                   # the pitch rate
+    kept = stage.record.tobytes()
+    assert attitude_step(stage.record, 0, *args)[0] == STATUS_NON_FINITE_INPUT
+    assert stage.record.tobytes() == kept
     with pytest.raises(NonFiniteInputError):
-        kernel.attitude_step(params, state, *args, np.empty(4))
-    assert state.tolist() == kept.tolist()
+        stage.step(0, ((0, 0, 0), (0, 0, 0, 1), (0, 0, 0), (0.0, math.nan, 0.0)), None, None)
+    assert stage.record.tobytes() == kept
 
 
-def test_unsupported_features_are_named():
-    stage = copy.deepcopy(recording('fo_ib')[0])
-    stage.controller.angle_loops[0]._aw_mode = 'integrator_reset'
-    with pytest.raises(NotImplementedError, match='integrator_reset'):
-        kernel.pack_attitude(stage)
-
-    class Doubler(FractionalOperator):
-        order = 0.0
-        dt_s = 0.002
-        feedthrough = 2.0
-
-        def step(self, x):
-            return 2.0 * x
-
-        free_response = reset = frequency_response = None
-
-        def describe(self):
-            return 'doubler'
-
-    stage = copy.deepcopy(recording('fo_ib')[0])
-    stage.controller.rate_loops[2]._diff = Doubler()
-    with pytest.raises(NotImplementedError, match='Doubler'):
-        kernel.pack_attitude(stage)
+@pytest.mark.parametrize('where', ['rate loop filter', 'integrator sections', 'hover thrust'])
+def test_a_non_finite_state_returns_a_status(where):
+    stage = fresh_stage('fo_ib')
+    calls = [args for kind, args, _ in recording('fo_ib')[1] if kind == 'step']
+    for args in calls[:100]:
+        stage.step(*args)
+    row = stage.record[0]
+    if where == 'rate loop filter':
+        row.rate[1].d_filt = math.nan
+        args = calls[100]
+    elif where == 'integrator sections':
+        row.angle[2].integrator.sos_state[0, 0] = math.nan
+        args = calls[100]
+    else:
+        row.hover_thrust_n = math.nan
+        args = (calls[100][0], calls[100][1], None, None)          # the failsafe's thrust
+    assert attitude_step(stage.record, 0, *kernel_args(*args))[0] == STATUS_NON_FINITE_OUTPUT
+    with pytest.raises(NonFiniteOutputError):
+        stage.step(*args)
 
 
 @numba.njit
-def _replay_compiled(params, state, stamps_ns, odom13, setpoints, n_steps, out4):
+def _replay_compiled(records, stamps_ns, odometry, setpoints, n_steps):
     """n_steps kernel steps cycling through recorded inputs (a tick's stamps, rpy and U1)."""
     failsafes = 0
     n = len(stamps_ns)
@@ -247,32 +202,34 @@ def _replay_compiled(params, state, stamps_ns, odom13, setpoints, n_steps, out4)
         j = i % n
         # Later cycles later in time: the stamps keep increasing.
         offset_ns = (i // n) * (stamps_ns[n - 1, 0] + 2_000_000)
-        failsafes += kernel.attitude_step(
-            params, state, stamps_ns[j, 0] + offset_ns, odom13[j], True,
-            stamps_ns[j, 1] + offset_ns, setpoints[j, 0], setpoints[j, 1], setpoints[j, 2],
-            True, stamps_ns[j, 2] + offset_ns, setpoints[j, 3], out4)
+        o = odometry[j]
+        status, failsafe, _, _, _, _ = attitude_step(
+            records, 0, stamps_ns[j, 0] + offset_ns, o[0], o[1], o[2], o[3], o[4], o[5], o[6],
+            True, stamps_ns[j, 1] + offset_ns, setpoints[j, 0], setpoints[j, 1],
+            setpoints[j, 2], True, stamps_ns[j, 2] + offset_ns, setpoints[j, 3])
+        failsafes += failsafe + 1000 * status
     return failsafes
 
 
 def test_microbenchmark():
-    """Prints us per attitude_step on the recorded inputs (compile excluded)."""
-    out = np.empty(4)
+    """Prints us per attitude step on the recorded inputs (compile excluded)."""
     for name in ('fo_ib', 'pid', 'gl'):
         before, calls = recording(name)
-        args = [kernel_args(*a) for kind, a, _ in calls if kind == 'step']
-        stamps_ns = np.array([(a[0], a[3], a[8]) for a in args], dtype=np.int64)
-        odom13 = np.array([a[1] for a in args])
-        setpoints = np.array([(a[4], a[5], a[6], a[9]) for a in args])
-        params, state = kernel.pack_attitude(before)
-        _replay_compiled(params, state, stamps_ns, odom13, setpoints, 10, out)   # compile
+        steps = [a for kind, a, _ in calls if kind == 'step']
+        args = [kernel_args(*a) for a in steps]
+        stamps_ns = np.array([(a[0], a[9], a[14]) for a in args], dtype=np.int64)
+        odometry = np.array([a[1:8] for a in args])
+        setpoints = np.array([(a[10], a[11], a[12], a[15]) for a in args])
+        records = copy.deepcopy(before).record
+        _replay_compiled(records, stamps_ns, odometry, setpoints, 10)      # compile
         n = 300_000 if name != 'gl' else 30_000
         t0 = time.perf_counter()
-        assert _replay_compiled(params, state, stamps_ns, odom13, setpoints, n, out) == 0
+        assert _replay_compiled(records, stamps_ns, odometry, setpoints, n) == 0
         compiled_us = (time.perf_counter() - t0) / n * 1e6
-        kernel.attitude_step(params, state, *args[0], out)                 # dispatch warm-up
+        stage = copy.deepcopy(before)
         t0 = time.perf_counter()
-        for a in args:
-            kernel.attitude_step(params, state, *a, out)
-        python_us = (time.perf_counter() - t0) / len(args) * 1e6
-        print(f'\nattitude_step {name}: {compiled_us:.3f} us/step in a compiled loop, '
-              f'{python_us:.2f} us/call from Python')
+        for a in steps:
+            stage.step(*a)
+        python_us = (time.perf_counter() - t0) / len(steps) * 1e6
+        print(f'\nattitude step {name}: {compiled_us:.3f} us/step in a compiled loop, '
+              f'{python_us:.2f} us per AttitudeStage.step from Python')

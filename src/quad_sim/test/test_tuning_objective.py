@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fo_attitude_controller.parameters import build_attitude_stage
 from quad_common.config import load_vehicle
 
-from quad_sim.tuning.compiled import loop_specs
 from quad_sim.tuning.config import load_tuning_config
 from quad_sim.tuning.objective import AttitudeObjective, evaluate_scalar
 
@@ -118,22 +118,13 @@ def test_candidate_result_independent_of_its_batch(controller):
 
 
 @pytest.mark.parametrize('controller', CONTROLLERS)
-def test_fast_gains_and_loops_equal_the_node_code_path(controller):
+def test_candidate_stages_are_the_node_s(controller):
     obj = objective(controller)
     for x in candidates(controller):
-        node = obj.controller_for(x)               # resolve -> build_attitude_stage
-        assert obj.gains_for(x) == node.gains
-        fast, ref = obj.loop_specs_for(x), loop_specs(node)
-        for loops_fast, loops_ref in zip(fast, ref):
-            for a, b in zip(loops_fast, loops_ref):
-                assert a[:5] == b[:5] and a.d_filter_tc_s == b.d_filter_tc_s
-                for op_a, op_b in ((a.integrator, b.integrator),
-                                   (a.differentiator, b.differentiator)):
-                    assert (op_a is None) == (op_b is None)
-                    if op_a is not None:
-                        assert type(op_a) is type(op_b) and op_a.order == op_b.order
-                        if hasattr(op_a, 'sos'):
-                            assert np.array_equal(op_a.sos, op_b.sos)
+        node = build_attitude_stage(obj.node_values(x), obj.control_dt_s)
+        assert obj.gains_for(x) == node.controller.gains
+        # The same classes from the same gains: the same record, byte for byte.
+        assert obj.stage_for(x).record.tobytes() == node.record.tobytes()
 
 
 def test_unstable_candidate_is_penalised_not_nan():

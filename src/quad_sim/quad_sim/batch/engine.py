@@ -29,7 +29,8 @@ from typing import NamedTuple, Sequence
 import numba
 import numpy as np
 
-from fo_attitude_controller import kernel as attitude_kernel
+from fo_attitude_controller.kernel import stacked as stacked_attitudes
+from fo_attitude_controller.stage import attitude_step, set_hover_thrust
 from ib_position_controller import kernel as position_kernel
 from mass_estimator import kernel as estimator_kernel
 from quad_common import rotations
@@ -168,7 +169,7 @@ def _pack(run: OfflineRun) -> tuple:
     """One vehicle's arrays, in the order of :func:`_fly`'s arguments."""
     events = plant_kernel.pack_events(run.core)
     plant = plant_kernel.pack_plant(run.core)
-    attitude = attitude_kernel.pack_attitude(run.stages.attitude)
+    attitude = run.stages.attitude.record
     position = position_kernel.pack_position(run.stages.position)
     if run.stages.estimator is None:
         estimator = (np.zeros(estimator_kernel.ESTIMATOR_PARAMS_SIZE),
@@ -199,8 +200,7 @@ def _stack(packs) -> list:
     arrays = [_padded([p[k] for p in plants], 0) for k in range(3)]
     arrays += [_padded([e[0] for e in events], never), _padded([e[1] for e in events], 0),
                _padded([e[2] for e in events], 0.0)]
-    arrays += [attitude_kernel.stack_rows([a[0] for a in attitudes]),
-               attitude_kernel.stack_rows([a[1] for a in attitudes])]
+    arrays += [stacked_attitudes(attitudes)]
     arrays += list(position_kernel.stack_positions(positions))
     arrays += [np.stack([e[0] for e in estimators]), np.stack([e[1] for e in estimators]),
                np.array([e[2] for e in estimators])]
@@ -234,8 +234,17 @@ def _record(row, plant_params, plant_state, plant_istate, mass_estimate, wrench,
 
 
 @numba.njit(cache=True)
+def _record_failure(rows, i, tick, record):
+    """NaN rows for vehicle ``i`` from ``tick`` on (its last row if ``record`` is False)."""
+    if record:
+        rows[i, tick:] = np.nan
+    else:
+        rows[i, 0] = np.nan
+
+
+@numba.njit(cache=True)
 def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
-         attitude_params, attitude_state, position_params, position_state, setpoint_ns,
+         attitudes, position_params, position_state, setpoint_ns,
          setpoint_values, trajectory_points, estimator_params, estimator_state,
          has_estimator, rows, last_tick, tick_ns, position_every, estimator_every,
          gravity_m_s2, record):
@@ -252,7 +261,6 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
     for i in range(plant_params.shape[0]):
         pp, ps, pi = plant_params[i], plant_state[i], plant_istate[i]
         es, ek, ev = ev_stamp[i], ev_kind[i], ev_values[i]
-        ap, ast = attitude_params[i], attitude_state[i]
         qp, qs, qn, qv, qt = (position_params[i], position_state[i], setpoint_ns[i],
                               setpoint_values[i], trajectory_points[i])
         ep, est = estimator_params[i], estimator_state[i]
@@ -275,7 +283,7 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
                 mass_estimate = estimator_kernel.estimator_step(
                     ep, est, stamp_ns, odom, has_terms, terms_stamp, z8, bracket)
                 has_mass = True
-                attitude_kernel.set_hover_thrust(ap, ast, mass_estimate * gravity_m_s2[i])
+                set_hover_thrust(attitudes[i], mass_estimate * gravity_m_s2[i])
             if tick % position_every == 0:
                 position_kernel.position_step(qp, qs, qn, qv, qt, stamp_ns, odom, has_mass,
                                               mass_estimate, out)
@@ -291,9 +299,15 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
                 for c in range(3):
                     reference[c] = odom[c] + out[position_kernel.O_ERRORS + c]
                     d_hat[c] = out[position_kernel.O_D_HAT + c]
-            attitude_kernel.attitude_step(ap, ast, stamp_ns, odom, has_sp, sp_stamp, sp_roll,
-                                          sp_pitch, sp_yaw, has_sp, sp_stamp, thrust_sp,
-                                          wrench)
+            status, _, u1, u2, u3, u4 = attitude_step(
+                attitudes, i, stamp_ns, odom[3], odom[4], odom[5], odom[6], odom[10], odom[11],
+                odom[12], has_sp, sp_stamp, sp_roll, sp_pitch, sp_yaw, has_sp, sp_stamp,
+                thrust_sp)
+            if status != 0:
+                # A non-finite input or state: this vehicle's flight ends here.
+                _record_failure(rows, i, tick, record)
+                break
+            wrench[0], wrench[1], wrench[2], wrench[3] = u1, u2, u3, u4
             if has_estimator[i]:
                 estimator_kernel.estimator_add_wrench(ep, est, stamp_ns, wrench[0], odom)
             if record:

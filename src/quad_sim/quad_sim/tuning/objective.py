@@ -55,15 +55,12 @@ from quad_common.config import ConfigError, config_dir, load_schedule, load_vehi
 from quad_common.param_spec import load_node_parameters, resolve
 from quad_common.rotations import quaternion_to_euler, unit_quaternion
 
-from fo_attitude_controller.cascade import (FOCascadeAttitudeController,
-                                            PIDCascadeAttitudeController, wrap_angle_rad)
-from fo_attitude_controller.fractional import make_operator
-from fo_attitude_controller.parameters import PARAMETERS, build_attitude_stage
+from fo_attitude_controller.cascade import wrap_angle_rad
+from fo_attitude_controller.parameters import PARAMETERS, attitude_stage_of, build_attitude_stage
 
 from quad_sim.metrics import itae as itae_trapezoid
 from quad_sim.plant import Plant
-from quad_sim.tuning.compiled import (T_DIVERGED, TERMS, LoopSpec, first_tick_at, hover_plant,
-                                      loop_specs, simulate)
+from quad_sim.tuning.compiled import T_DIVERGED, TERMS, first_tick_at, hover_plant, simulate
 from quad_sim.tuning.config import (AXES, CONTROLLER_SET, ExperimentConfig, PenaltyConfig,
                                     TuningConfig, TuningSpace)
 
@@ -248,10 +245,10 @@ class AttitudeObjective:
     file and turned into gains by the node's own code
     (``build_attitude_stage``); a candidate replaces the tuned fields of
     those gains (:meth:`gains_for`, equal to the node's gains for the
-    candidate's parameters, :meth:`node_values`). The FO operators come from
-    ``make_operator`` with the gains' settings, cached per order: orders
-    are quantised to the space's ``order_resolution``, so a converging
-    population reuses them (building one costs ~1 ms, a tenth of flying it).
+    candidate's parameters, :meth:`node_values`), from which the attitude
+    package builds the candidate's stage (:meth:`stage_for`). Its Oustaloup
+    designs are cached per order: orders are quantised to the space's
+    ``order_resolution``, so a converging population reuses them.
     """
 
     def __init__(self, controller: str, config: TuningConfig, vehicle=None, schedule=None,
@@ -293,15 +290,7 @@ class AttitudeObjective:
         mid = 0.5 * (self.space.bounds[:, 0] + self.space.bounds[:, 1])
         self._base_gains = self.controller_for(mid).gains
         self._fields = [self._field_of(name) for name in self.space.names]
-        self._operators: dict = {}
-        if controller == 'fopid':
-            cfg = self._base_gains.fractional
-            self._operator_options = dict(
-                method=cfg.method,
-                oustaloup_band_rad_s=(cfg.oustaloup_low_rad_s, cfg.oustaloup_high_rad_s),
-                oustaloup_n=cfg.oustaloup_n,
-                oustaloup_prewarp_rad_s=cfg.oustaloup_prewarp_rad_s or None,
-                gl_memory_samples=cfg.gl_memory_samples(self.control_dt_s))
+        self._setpoint_timeout_s = self.node_values(mid)['setpoint_timeout_s']
 
     def _field_of(self, name: str) -> tuple[str, str]:
         group, _, leaf = name[len(self.controller) + 1:].partition('.')
@@ -310,11 +299,6 @@ class AttitudeObjective:
             if f.name.rstrip('_') == leaf:
                 return group, f.name
         raise ConfigError(self._source, name, 'not a gain of the controller')
-
-    @property
-    def anti_windup_mode(self) -> str:
-        """The cascade's anti-windup mode: the parameter file's (it is not tuned)."""
-        return self._base_gains.anti_windup.mode
 
     def vehicle_for(self, experiment: Experiment):
         """The vehicle ``experiment`` flies: :attr:`vehicle`, with its rotor lag if set."""
@@ -352,40 +336,9 @@ class AttitudeObjective:
         return dc_replace(base, **{g: dc_replace(getattr(base, g), **u)
                                    for g, u in updates.items()}).validate(self.control_dt_s)
 
-    def _operator(self, order: float):
-        op = self._operators.get(order)
-        if op is None:
-            op = self._operators[order] = make_operator(order, self.control_dt_s,
-                                                        **self._operator_options)
-        return op
-
-    def loop_specs_for(self, x) -> tuple[tuple[LoopSpec, ...], tuple[LoopSpec, ...]]:
-        """(angle, rate) loop specs of candidate ``x``, as its scalar controller has them.
-
-        PID: read from a ``PIDCascadeAttitudeController`` (cheap to build). FO:
-        the arguments ``FOCascadeAttitudeController`` gives its ``AxisLoop`` s
-        (gain 0 removes the operator), with cached operators;
-        ``test_tuning_objective.py`` checks both against :func:`loop_specs`.
-        """
-        gains = self.gains_for(x)
-        if self.controller == 'pid':
-            return loop_specs(PIDCascadeAttitudeController(gains, self.control_dt_s))
-        aw = gains.anti_windup
-        angle = tuple(LoopSpec(g.kp, g.ki, 0.0, g.rate_limit_rad_s,
-                               aw.tracking_bandwidth_rad_s ** g.lambda_,
-                               self._operator(-g.lambda_) if g.ki != 0.0 else None, None, 0.0)
-                      for g in gains.angle)
-        rate = tuple(LoopSpec(g.kp, 0.0, g.kd, g.torque_limit_n_m, 0.0, None,
-                              self._operator(g.mu) if g.kd != 0.0 else None, g.d_filter_tc_s)
-                     for g in gains.rate)
-        return angle, rate
-
-    @staticmethod
-    def reference_loop_specs(gains, dt_s: float):
-        """:func:`loop_specs` of the scalar controller of ``gains`` (for checks)."""
-        cls = FOCascadeAttitudeController if hasattr(gains, 'fractional') else \
-            PIDCascadeAttitudeController
-        return loop_specs(cls(gains, dt_s))
+    def stage_for(self, x):
+        """Candidate ``x``'s fresh AttitudeStage: the attitude package's, of :meth:`gains_for`."""
+        return attitude_stage_of(self.gains_for(x), self.control_dt_s, self._setpoint_timeout_s)
 
     # -- evaluation ---------------------------------------------------------------
     def __call__(self, x: np.ndarray) -> np.ndarray:
@@ -394,7 +347,7 @@ class AttitudeObjective:
     def evaluate(self, x: np.ndarray) -> Evaluation:
         """All objective terms of the population ``x`` (n, d), vectorised over n."""
         x = np.atleast_2d(np.asarray(x, dtype=float))
-        terms = simulate(self, [self.loop_specs_for(xi) for xi in x])
+        terms = simulate(self, [self.stage_for(xi) for xi in x])
         shaped = [terms[:, :, i] for i in range(TERMS)]
         shaped[T_DIVERGED] = shaped[T_DIVERGED] != 0.0
         if self.experiment.position_step.enabled:
