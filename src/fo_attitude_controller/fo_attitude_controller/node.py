@@ -37,8 +37,9 @@ summary's ``rejected_messages``; the last valid value is used):
   message answers no tick: in lockstep the tick waits for a valid one or
   its deadline.
 
-Core faults: if the cascade refuses a step (a non-finite value) or returns
-a non-finite wrench, the node publishes its last good wrench instead, logs
+Core faults: if the cascade refuses a step (a non-finite input) or its
+wrench is not finite (a non-finite state, which the stage then clears by
+resetting the loops), the node publishes its last good wrench instead, logs
 it and counts ``core_faults``; it never exits over it.
 
 Watchdog: if no valid setpoint is newer than ``setpoint_timeout_s`` (sim

@@ -173,7 +173,8 @@ class AttitudeStage:
         NonFiniteInputError
             A setpoint, the attitude or a rate is NaN or infinite (nothing changed).
         NonFiniteOutputError
-            The wrench is not finite (the controller state or the thrust is not).
+            The wrench is not finite (the controller state or the thrust is
+            not); the controller is reset, so the next tick starts afresh.
         """
         _, (qx, qy, qz, qw), _, (p, q, r) = odometry
         if attitude_setpoint is None:
@@ -191,5 +192,7 @@ class AttitudeStage:
             float(q), float(r), has_attitude, attitude_ns, float(roll), float(pitch),
             float(yaw), has_thrust, thrust_ns, float(thrust_n))
         if status != STATUS_OK:
+            if status == STATUS_NON_FINITE_OUTPUT:
+                self.controller.reset()     # a state that is not finite never heals
             raise_for_status(status, 'attitude stage')
         return AttitudeOutput((u1, u2, u3, u4), failsafe)

@@ -1,8 +1,9 @@
 """A cascade that fails mid-flight does not take the attitude node with it.
 
 The cascade refuses a non-finite input with ``NonFiniteInputError`` (its
-filters unchanged); the node must publish its last good wrench, count a
-``core_fault`` and go on. The node is built in this process (on a leased
+filters unchanged), and a step whose wrench is not finite (a NaN in its
+state) with ``NonFiniteOutputError`` (the loops are reset); the node must
+publish its last good wrench, count a ``core_fault`` and go on. The node is built in this process (on a leased
 domain) and its tick is called directly, a NaN body rate reaching the core
 as no validated message could.
 """
@@ -38,6 +39,28 @@ def test_a_failing_cascade_step_holds_the_last_good_wrench(lease):
         assert node.counters['core_faults'] == 1
         node.on_tick(3, 6_000_000, (odometry(0.05), setpoint, thrust))
         assert all(math.isfinite(v) for v in published[-1]) and published[-1] != good
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def test_a_nan_in_the_cascade_state_is_held_counted_and_cleared(lease):
+    rclpy.init(domain_id=lease.domain_id)
+    try:
+        node = AttitudeControllerNode()
+        published = []
+        node.pub_wrench.publish = lambda msg: published.append(
+            (msg.wrench.force.z, msg.wrench.torque.x))
+        setpoint, thrust = (0, (0.1, 0.0, 0.0)), (0, 200.0)
+        for k in range(3):
+            node.on_tick(k, k * 2_000_000, (odometry(0.05 * k), setpoint, thrust))
+        good = published[-1]
+        node.stage.record[0].rate[0].d_filt = math.nan        # mid-flight, in the state
+        node.on_tick(3, 6_000_000, (odometry(0.15), setpoint, thrust))
+        assert published[-1] == good and node.counters['core_faults'] == 1
+        node.on_tick(4, 8_000_000, (odometry(0.2), setpoint, thrust))
+        assert all(math.isfinite(v) for v in published[-1]) and published[-1] != good
+        assert node.counters['core_faults'] == 1
         node.destroy_node()
     finally:
         rclpy.try_shutdown()

@@ -193,6 +193,20 @@ def test_a_non_finite_state_returns_a_status(where):
         stage.step(*args)
 
 
+def test_a_vehicle_whose_attitude_state_is_not_finite_records_nan_rows():
+    from quad_sim.batch.engine import BatchRun
+
+    vehicle = load_vehicle()
+    runs = [OfflineRun(load_scenario('constant_mass', vehicle), 'fo_ib', duration_s=0.5,
+                       vehicle=vehicle) for _ in range(2)]
+    runs[1].stages.attitude.record[0].rate[0].d_filt = math.nan
+    batch = BatchRun(runs)
+    flown, last = batch.run(), batch.run(record=False)
+    assert np.all(np.isnan(flown.rows[1])) and np.all(np.isnan(last.rows[1]))
+    assert np.all(np.isfinite(flown.rows[0][:, :14]))          # the other vehicle flies on
+    np.testing.assert_array_equal(flown.rows[0], BatchRun(runs[:1]).run().rows[0])
+
+
 @numba.njit
 def _replay_compiled(records, stamps_ns, odometry, setpoints, n_steps):
     """n_steps kernel steps cycling through recorded inputs (a tick's stamps, rpy and U1)."""

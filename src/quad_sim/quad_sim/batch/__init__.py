@@ -9,8 +9,9 @@ engine's objects, tick for tick and float for float, and lives beside it
 * :mod:`.plant_kernel`: :class:`quad_sim.simulator.SimulatorCore` (its
   :class:`~quad_sim.plant.Plant`, event queue and mixer; ideal motors or
   first-order rotor lag);
-* :mod:`fo_attitude_controller.kernel`:
-  :class:`~fo_attitude_controller.stage.AttitudeStage`;
+* :func:`fo_attitude_controller.stage.attitude_step`:
+  :class:`~fo_attitude_controller.stage.AttitudeStage`'s own step, on a
+  row of the stages' records (no mirror: the stage calls it too);
 * :mod:`ib_position_controller.kernel`:
   :class:`~ib_position_controller.stage.PositionStage`;
 * :mod:`mass_estimator.kernel`: :class:`~mass_estimator.stage.EstimatorStage`
