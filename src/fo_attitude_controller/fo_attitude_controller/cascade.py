@@ -1,6 +1,6 @@
 """Cascade FOPI (angle) / FOPD (rate) attitude control and the PID baseline.
 
-Pure module (numpy/scipy only, no ROS). The paper's Fig. 3: per axis, an
+Pure module (numpy, scipy and numba; no ROS). The paper's Fig. 3: per axis, an
 outer FOPI turns the angle error into an Euler-rate setpoint, the setpoints
 of the three axes are mapped to body rates with the inverse of Eq. (4)
 (``W_sp = E(phi, theta)^-1 eta_dot_sp``), and an inner FOPD per body axis

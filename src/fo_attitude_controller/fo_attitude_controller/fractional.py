@@ -1,6 +1,6 @@
 """Discrete-time fractional-order integrators and differentiators.
 
-Pure module (numpy/scipy only, no ROS). It realises the operators
+Pure module (numpy, scipy and numba; no ROS). It realises the operators
 ``s^alpha`` of the paper's FOPID law (Eq. 12): ``D^-lambda`` (fractional
 integral, ``alpha = -lambda``) and ``D^mu`` (fractional derivative,
 ``alpha = mu``) for a fixed sample time ``dt_s``. Every operator is a causal,

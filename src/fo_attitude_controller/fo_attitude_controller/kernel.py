@@ -170,11 +170,11 @@ def copy_into(dst: np.ndarray, src: np.ndarray) -> None:
     ``dst`` and ``src`` are (record) arrays of the same shape whose dtypes
     differ at most in ``gl_capacity`` (``dst``'s at least ``src``'s).
     """
+    if src.dtype == dst.dtype and src.shape == dst.shape:
+        dst[...] = src
+        return
     if src.dtype.names is None:
-        if src.shape == dst.shape:
-            dst[...] = src
-        else:
-            dst[..., :src.shape[-1]] = src
+        dst[..., :src.shape[-1]] = src
         return
     for name in src.dtype.names:
         copy_into(dst[name], src[name])

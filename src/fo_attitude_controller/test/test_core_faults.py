@@ -3,9 +3,9 @@
 The cascade refuses a non-finite input with ``NonFiniteInputError`` (its
 filters unchanged), and a step whose wrench is not finite (a NaN in its
 state) with ``NonFiniteOutputError`` (the loops are reset); the node must
-publish its last good wrench, count a ``core_fault`` and go on. The node is built in this process (on a leased
-domain) and its tick is called directly, a NaN body rate reaching the core
-as no validated message could.
+publish its last good wrench, count a ``core_fault`` and go on. The node
+is built in this process (on a leased domain) and its tick is called
+directly, a NaN reaching the core as no validated message could.
 """
 
 import math
