@@ -93,9 +93,9 @@ def _fly(attitudes, plant_params, plant_state, plant_istate, setpoints, moments,
     wrench = np.empty(4)
     k_half = n_ticks // 2
     half_dt = 0.5 * dt
-    for j in range(setpoints.shape[0]):
-        flights = attitudes.copy()          # every candidate from its fresh state
-        for c in range(flights.shape[0]):
+    for c in range(attitudes.shape[0]):
+        for j in range(setpoints.shape[0]):
+            flight = attitudes[c:c + 1].copy()      # the candidate's fresh stage
             pp, ps, pi = plant_params[j], plant_state[j].copy(), plant_istate[j].copy()
             sp_roll, sp_pitch, sp_yaw = setpoints[j, 0], setpoints[j, 1], setpoints[j, 2]
             out = terms[c, j]
@@ -132,7 +132,7 @@ def _fly(attitudes, plant_params, plant_state, plant_istate, setpoints, moments,
                 thrust_n = weight_n / (math.cos(roll) * math.cos(pitch))
                 stamp = k * step_ns
                 status, _, u1, u2, u3, u4 = attitude_step(
-                    flights, c, stamp, odom[3], odom[4], odom[5], odom[6], odom[10], odom[11],
+                    flight, 0, stamp, odom[3], odom[4], odom[5], odom[6], odom[10], odom[11],
                     odom[12], True, stamp, sp_roll, sp_pitch, sp_yaw, True, stamp, thrust_n)
                 if status != 0:
                     diverged = True
@@ -142,7 +142,7 @@ def _fly(attitudes, plant_params, plant_state, plant_istate, setpoints, moments,
                     variation += (abs(wrench[1] - prev_u2) + abs(wrench[2] - prev_u3)
                                   + abs(wrench[3] - prev_u4))
                 prev_u2, prev_u3, prev_u4 = wrench[1], wrench[2], wrench[3]
-                if rate_loops_saturated(flights[c]):
+                if rate_loops_saturated(flight[0]):
                     torque_sat += dt
                 if plant_kernel.end_tick(pp, ps, pi, wrench[0], wrench[1] + moments[j, 0],
                                          wrench[2] + moments[j, 1], wrench[3] + moments[j, 2]):
