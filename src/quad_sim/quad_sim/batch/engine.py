@@ -29,7 +29,8 @@ from typing import NamedTuple, Sequence
 import numba
 import numpy as np
 
-from fo_attitude_controller import kernel as attitude_kernel
+from fo_attitude_controller.kernel import stacked as stacked_attitudes
+from fo_attitude_controller.stage import attitude_step, set_hover_thrust
 from ib_position_controller import kernel as position_kernel
 from mass_estimator import kernel as estimator_kernel
 from quad_common import rotations
@@ -168,7 +169,7 @@ def _pack(run: OfflineRun) -> tuple:
     """One vehicle's arrays, in the order of :func:`_fly`'s arguments."""
     events = plant_kernel.pack_events(run.core)
     plant = plant_kernel.pack_plant(run.core)
-    attitude = attitude_kernel.pack_attitude(run.stages.attitude)
+    attitude = run.stages.attitude.record
     position = run.stages.position.arrays
     if run.stages.estimator is None:
         estimator = (estimator_kernel.new_records(1), False)
@@ -198,8 +199,7 @@ def _stack(packs) -> list:
     arrays = [_padded([p[k] for p in plants], 0) for k in range(3)]
     arrays += [_padded([e[0] for e in events], never), _padded([e[1] for e in events], 0),
                _padded([e[2] for e in events], 0.0)]
-    arrays += [attitude_kernel.stack_rows([a[0] for a in attitudes]),
-               attitude_kernel.stack_rows([a[1] for a in attitudes])]
+    arrays += [stacked_attitudes(attitudes)]
     arrays += list(position_kernel.stack_arrays(positions))
     records = estimator_kernel.new_records(len(estimators))
     for i, (record, _) in enumerate(estimators):
@@ -245,7 +245,7 @@ def _failed(rows, i, tick, record):
 
 @numba.njit(cache=True)
 def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
-         attitude_params, attitude_state, position, knots, setpoints, points, estimators,
+         attitudes, position, knots, setpoints, points, estimators,
          has_estimator, rows, last_tick, tick_ns, position_every, estimator_every,
          gravity_m_s2, record):
     """Every vehicle's whole flight, the loop of ``OfflineRun.run`` (see the module doc).
@@ -261,7 +261,6 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
     for i in range(plant_params.shape[0]):
         pp, ps, pi = plant_params[i], plant_state[i], plant_istate[i]
         es, ek, ev = ev_stamp[i], ev_kind[i], ev_values[i]
-        ap, ast = attitude_params[i], attitude_state[i]
         out = position[i].out
         wrench[:] = 0.0
         reference[:] = np.nan
@@ -285,7 +284,7 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
                     break
                 mass_estimate = estimators[i].state.estimate.mass_kg
                 has_mass = True
-                attitude_kernel.set_hover_thrust(ap, ast, mass_estimate * gravity_m_s2[i])
+                set_hover_thrust(attitudes[i], mass_estimate * gravity_m_s2[i])
             if tick % position_every == 0:
                 status = position_kernel.position_step(
                     position, i, knots, setpoints, points, stamp_ns, odom[0], odom[1], odom[2],
@@ -306,9 +305,14 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
                 reference[1] = odom[1] + out.error_y_m
                 reference[2] = odom[2] + out.error_z_m
                 d_hat[0], d_hat[1], d_hat[2] = out.d_hat_x_n, out.d_hat_y_n, out.d_hat_z_n
-            attitude_kernel.attitude_step(ap, ast, stamp_ns, odom, has_sp, sp_stamp, sp_roll,
-                                          sp_pitch, sp_yaw, has_sp, sp_stamp, thrust_sp,
-                                          wrench)
+            status, _, u1, u2, u3, u4 = attitude_step(
+                attitudes, i, stamp_ns, odom[3], odom[4], odom[5], odom[6], odom[10], odom[11],
+                odom[12], has_sp, sp_stamp, sp_roll, sp_pitch, sp_yaw, has_sp, sp_stamp,
+                thrust_sp)
+            if status != 0:
+                _failed(rows, i, tick, record)
+                break
+            wrench[0], wrench[1], wrench[2], wrench[3] = u1, u2, u3, u4
             if has_estimator[i] and estimator_kernel.estimator_add_wrench(
                     estimators, i, stamp_ns, wrench[0], True, odom[3], odom[4], odom[5],
                     odom[6]) != 0:
