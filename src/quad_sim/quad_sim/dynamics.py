@@ -50,20 +50,20 @@ e3`` and ``-w x h`` would carry the opposite sign. The term is tiny for this
 vehicle (``I_r`` sum of about 1e-3 N m s at most); the reaction torque of
 rotor acceleration (``-I_r Omega_dot``) is neglected, as in the paper.
 
-Speed: the inner loop works on Python floats with :mod:`math`; numpy call
-overhead on 3-vectors would dominate a 17-element state. Public functions
-take and return numpy arrays; :func:`scalar_model` exposes the fast path to
-:mod:`quad_sim.plant`.
+The right-hand side and the RK4 step are :mod:`quad_sim.plant_kernel`'s
+(compiled, the one implementation the plant, the engines and the tuner
+step); the public functions here validate their arguments and call it on a
+one-row plant record.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from functools import lru_cache
-from typing import Callable, NamedTuple
 
 import numpy as np
+
+from quad_sim import plant_kernel
 
 STATE_SIZE = 17
 INPUT_SIZE = 7
@@ -170,218 +170,50 @@ class DynamicsParams:
         """Copy with another total mass, kg."""
         return replace(self, mass_kg=float(mass_kg)).validate()
 
+    def fill_kernel_params(self, p: np.ndarray, dt_s: float, substeps: int = 1) -> None:
+        """Write these dynamics into kernel parameters ``p`` (a ``PLANT_PARAMS`` view).
 
-# --------------------------------------------------------------------------
-# Fast scalar model (used by the public functions and by the Plant)
-# --------------------------------------------------------------------------
+        The rotor limits, the airframe mass and the contact log are the caller's.
+        """
+        ix, iy, iz = self.inertia_kg_m2
+        p['dt_s'] = dt_s
+        p['substeps'] = substeps
+        p['b'] = self.thrust_coeff_n_s2
+        p['lb'] = self.arm_length_m * self.thrust_coeff_n_s2
+        p['d'] = self.drag_torque_coeff_n_m_s2
+        p['rotor_inertia'] = self.rotor_inertia_kg_m2
+        p['inv_inertia'] = (1.0 / ix, 1.0 / iy, 1.0 / iz)
+        p['gyro'] = (iz - iy, ix - iz, iy - ix)        # w x (I w) factors, Eq. (5)
+        p['linear_drag'] = self.linear_drag_n_s_m
+        p['gravity'] = self.gravity_m_s2
+        tau = self.motor_time_constant_s
+        p['lagged'] = tau > 0.0
+        p['inv_tau'] = 1.0 / tau if tau > 0.0 else 0.0
 
-class ScalarModel(NamedTuple):
-    """Closures over one parameter set (everything except the mass).
 
-    ``derivative(x, cmd, force, mass_kg) -> list`` and
-    ``step(x, cmd, force, m0, m_half, m1, dt_s) -> list`` work on Python
-    sequences: ``x`` has 17 floats, ``cmd`` 4 rotor-speed commands (rad/s),
-    ``force`` 3 world-frame force components (N). ``step`` is one classic
-    RK4 step with the mass evaluated at the stage times t, t + dt/2, t + dt
-    (so that a continuously varying mass is integrated to 4th order), then
-    the quaternion is renormalised and, for ideal motors, the rotor speeds
-    are set to the command.
+def _flying(params: DynamicsParams, x, u, dt_s: float = 1.0) -> np.ndarray:
+    """A one-row plant record in flight at state ``x`` with input ``u``, mass params.mass_kg.
+
+    No rotor limits; with ideal motors the rotor speeds are the command.
     """
-
-    derivative: Callable
-    step: Callable
-    lagged_motors: bool
-
-
-@lru_cache(maxsize=64)
-def _build_scalar_model(inertia, arm_length_m, b, d, ir, kd, g, tau) -> ScalarModel:
-    ix, iy, iz = inertia
-    kdx, kdy, kdz = kd
-    lb = arm_length_m * b
-    inv_ix, inv_iy, inv_iz = 1.0 / ix, 1.0 / iy, 1.0 / iz
-    c_p, c_q, c_r = iz - iy, ix - iz, iy - ix   # w x (I w) factors, Eq. (5)
-    lagged = tau > 0.0
-    inv_tau = 1.0 / tau if lagged else 0.0
-
-    def derivative(x, cmd, force, mass_kg):
-        (_px, _py, _pz, vx, vy, vz, qx, qy, qz, qw, p, q, r,
-         w1, w2, w3, w4) = x
-        c1, c2, c3, c4 = cmd
-        if lagged:
-            dw1 = (c1 - w1) * inv_tau
-            dw2 = (c2 - w2) * inv_tau
-            dw3 = (c3 - w3) * inv_tau
-            dw4 = (c4 - w4) * inv_tau
-        else:
-            # Ideal motors: rotor speed follows the command instantly.
-            w1, w2, w3, w4 = c1, c2, c3, c4
-            dw1 = dw2 = dw3 = dw4 = 0.0
-        s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
-        u1 = b * (s1 + s2 + s3 + s4)            # Eq. (9)
-        u2 = lb * (s4 - s2)
-        u3 = lb * (s3 - s1)
-        u4 = d * (-s1 + s2 - s3 + s4)
-        w_sum = -w1 + w2 - w3 + w4              # Eq. (8)
-
-        # Third column of R (body->world): Eq. (3)'s factors of U1.
-        r13 = 2.0 * (qx * qz + qw * qy)
-        r23 = 2.0 * (qy * qz - qw * qx)
-        r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        inv_m = 1.0 / mass_kg
-        fx, fy, fz = force
-        ax = (r13 * u1 - kdx * vx + fx) * inv_m
-        ay = (r23 * u1 - kdy * vy + fy) * inv_m
-        az = (r33 * u1 - kdz * vz + fz) * inv_m - g
-
-        dp = (u2 - c_p * q * r - ir * q * w_sum) * inv_ix
-        dq = (u3 - c_q * p * r + ir * p * w_sum) * inv_iy
-        dr = (u4 - c_r * p * q) * inv_iz
-
-        return [vx, vy, vz, ax, ay, az,
-                0.5 * (qw * p + qy * r - qz * q),
-                0.5 * (qw * q + qz * p - qx * r),
-                0.5 * (qw * r + qx * q - qy * p),
-                -0.5 * (qx * p + qy * q + qz * r),
-                dp, dq, dr, dw1, dw2, dw3, dw4]
-
-    def derivative_at(x, k, h, cmd, force, mass_kg):
-        # derivative() of the RK4 stage state x + h k, without building it:
-        # each component is the same a + h * k the list would hold (bit-equal),
-        # and the position (unused by the right-hand side) is skipped.
-        vx, vy, vz = x[3] + h * k[3], x[4] + h * k[4], x[5] + h * k[5]
-        qx, qy, qz, qw = x[6] + h * k[6], x[7] + h * k[7], x[8] + h * k[8], x[9] + h * k[9]
-        p, q, r = x[10] + h * k[10], x[11] + h * k[11], x[12] + h * k[12]
-        c1, c2, c3, c4 = cmd
-        if lagged:
-            w1, w2 = x[13] + h * k[13], x[14] + h * k[14]
-            w3, w4 = x[15] + h * k[15], x[16] + h * k[16]
-            dw1 = (c1 - w1) * inv_tau
-            dw2 = (c2 - w2) * inv_tau
-            dw3 = (c3 - w3) * inv_tau
-            dw4 = (c4 - w4) * inv_tau
-        else:
-            w1, w2, w3, w4 = c1, c2, c3, c4
-            dw1 = dw2 = dw3 = dw4 = 0.0
-        s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
-        u1 = b * (s1 + s2 + s3 + s4)            # Eq. (9)
-        u2 = lb * (s4 - s2)
-        u3 = lb * (s3 - s1)
-        u4 = d * (-s1 + s2 - s3 + s4)
-        w_sum = -w1 + w2 - w3 + w4              # Eq. (8)
-        r13 = 2.0 * (qx * qz + qw * qy)
-        r23 = 2.0 * (qy * qz - qw * qx)
-        r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        inv_m = 1.0 / mass_kg
-        fx, fy, fz = force
-        return [vx, vy, vz,
-                (r13 * u1 - kdx * vx + fx) * inv_m,
-                (r23 * u1 - kdy * vy + fy) * inv_m,
-                (r33 * u1 - kdz * vz + fz) * inv_m - g,
-                0.5 * (qw * p + qy * r - qz * q),
-                0.5 * (qw * q + qz * p - qx * r),
-                0.5 * (qw * r + qx * q - qy * p),
-                -0.5 * (qx * p + qy * q + qz * r),
-                (u2 - c_p * q * r - ir * q * w_sum) * inv_ix,
-                (u3 - c_q * p * r + ir * p * w_sum) * inv_iy,
-                (u4 - c_r * p * q) * inv_iz,
-                dw1, dw2, dw3, dw4]
-
-    def rigid_body_rates(vx, vy, vz, qx, qy, qz, qw, p, q, r, inv_m,
-                         u1, u2, u3, u4, w_sum, fx, fy, fz):
-        # derivative()'s entries 3..12 for given rotor terms (same expressions).
-        r13 = 2.0 * (qx * qz + qw * qy)
-        r23 = 2.0 * (qy * qz - qw * qx)
-        r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        return ((r13 * u1 - kdx * vx + fx) * inv_m,
-                (r23 * u1 - kdy * vy + fy) * inv_m,
-                (r33 * u1 - kdz * vz + fz) * inv_m - g,
-                0.5 * (qw * p + qy * r - qz * q),
-                0.5 * (qw * q + qz * p - qx * r),
-                0.5 * (qw * r + qx * q - qy * p),
-                -0.5 * (qx * p + qy * q + qz * r),
-                (u2 - c_p * q * r - ir * q * w_sum) * inv_ix,
-                (u3 - c_q * p * r + ir * p * w_sum) * inv_iy,
-                (u4 - c_r * p * q) * inv_iz)
-
-    def step_ideal_motors(x, cmd, force, m0, m_half, m1, dt_s):
-        # step() for tau = 0, fused: the rotor terms are the command's at every
-        # stage, so they are computed once; the stage states stay scalars.
-        # Every float is the one step() computes (same expressions, same order).
-        c1, c2, c3, c4 = cmd
-        s1, s2, s3, s4 = c1 * c1, c2 * c2, c3 * c3, c4 * c4
-        u1 = b * (s1 + s2 + s3 + s4)            # Eq. (9)
-        u2 = lb * (s4 - s2)
-        u3 = lb * (s3 - s1)
-        u4 = d * (-s1 + s2 - s3 + s4)
-        w_sum = -c1 + c2 - c3 + c4              # Eq. (8)
-        fx, fy, fz = force
-        px, py, pz, vx, vy, vz, qx, qy, qz, qw, p, q, r = x[0:13]
-        h2 = 0.5 * dt_s
-        inv_m = 1.0 / m0
-        a1x, a1y, a1z, e1x, e1y, e1z, e1w, g1p, g1q, g1r = rigid_body_rates(
-            vx, vy, vz, qx, qy, qz, qw, p, q, r, inv_m, u1, u2, u3, u4, w_sum, fx, fy, fz)
-        inv_m = 1.0 / m_half
-        v2x, v2y, v2z = vx + h2 * a1x, vy + h2 * a1y, vz + h2 * a1z
-        a2x, a2y, a2z, e2x, e2y, e2z, e2w, g2p, g2q, g2r = rigid_body_rates(
-            v2x, v2y, v2z, qx + h2 * e1x, qy + h2 * e1y, qz + h2 * e1z, qw + h2 * e1w,
-            p + h2 * g1p, q + h2 * g1q, r + h2 * g1r, inv_m, u1, u2, u3, u4, w_sum, fx, fy, fz)
-        inv_m = 1.0 / m_half
-        v3x, v3y, v3z = vx + h2 * a2x, vy + h2 * a2y, vz + h2 * a2z
-        a3x, a3y, a3z, e3x, e3y, e3z, e3w, g3p, g3q, g3r = rigid_body_rates(
-            v3x, v3y, v3z, qx + h2 * e2x, qy + h2 * e2y, qz + h2 * e2z, qw + h2 * e2w,
-            p + h2 * g2p, q + h2 * g2q, r + h2 * g2r, inv_m, u1, u2, u3, u4, w_sum, fx, fy, fz)
-        inv_m = 1.0 / m1
-        v4x, v4y, v4z = vx + dt_s * a3x, vy + dt_s * a3y, vz + dt_s * a3z
-        a4x, a4y, a4z, e4x, e4y, e4z, e4w, g4p, g4q, g4r = rigid_body_rates(
-            v4x, v4y, v4z, qx + dt_s * e3x, qy + dt_s * e3y, qz + dt_s * e3z, qw + dt_s * e3w,
-            p + dt_s * g3p, q + dt_s * g3q, r + dt_s * g3r, inv_m, u1, u2, u3, u4, w_sum,
-            fx, fy, fz)
-        h6 = dt_s / 6.0
-        nqx = qx + h6 * (e1x + 2.0 * (e2x + e3x) + e4x)
-        nqy = qy + h6 * (e1y + 2.0 * (e2y + e3y) + e4y)
-        nqz = qz + h6 * (e1z + 2.0 * (e2z + e3z) + e4z)
-        nqw = qw + h6 * (e1w + 2.0 * (e2w + e3w) + e4w)
-        n = 1.0 / math.sqrt(nqx * nqx + nqy * nqy + nqz * nqz + nqw * nqw)
-        return [px + h6 * (vx + 2.0 * (v2x + v3x) + v4x),
-                py + h6 * (vy + 2.0 * (v2y + v3y) + v4y),
-                pz + h6 * (vz + 2.0 * (v2z + v3z) + v4z),
-                vx + h6 * (a1x + 2.0 * (a2x + a3x) + a4x),
-                vy + h6 * (a1y + 2.0 * (a2y + a3y) + a4y),
-                vz + h6 * (a1z + 2.0 * (a2z + a3z) + a4z),
-                nqx * n, nqy * n, nqz * n, nqw * n,
-                p + h6 * (g1p + 2.0 * (g2p + g3p) + g4p),
-                q + h6 * (g1q + 2.0 * (g2q + g3q) + g4q),
-                r + h6 * (g1r + 2.0 * (g2r + g3r) + g4r),
-                c1, c2, c3, c4]
-
-    def step(x, cmd, force, m0, m_half, m1, dt_s):
-        h2 = 0.5 * dt_s
-        k1 = derivative(x, cmd, force, m0)
-        k2 = derivative_at(x, k1, h2, cmd, force, m_half)
-        k3 = derivative_at(x, k2, h2, cmd, force, m_half)
-        k4 = derivative_at(x, k3, dt_s, cmd, force, m1)
-        h6 = dt_s / 6.0
-        xn = [a + h6 * (e1 + 2.0 * (e2 + e3) + e4)
-              for a, e1, e2, e3, e4 in zip(x, k1, k2, k3, k4)]
-        n = 1.0 / math.sqrt(xn[6] * xn[6] + xn[7] * xn[7] + xn[8] * xn[8] + xn[9] * xn[9])
-        xn[6] *= n
-        xn[7] *= n
-        xn[8] *= n
-        xn[9] *= n
-        if not lagged:
-            xn[13], xn[14], xn[15], xn[16] = cmd
-        return xn
-
-    return ScalarModel(derivative, step if lagged else step_ideal_motors, lagged)
+    plants = plant_kernel.new_plants(1)
+    params.fill_kernel_params(plants['params'], dt_s)
+    plants['params']['speed_sq_max'] = math.inf
+    plants['params']['airframe_mass_kg'] = params.mass_kg
+    s = plants['state']
+    s['position'], s['velocity'], s['quaternion'] = x[0:3], x[3:6], x[6:10]
+    s['body_rates'], s['rotor_speeds'] = x[10:13], x[13:17]
+    s['command'], s['force'] = u[0:4], u[4:7]
+    if params.motor_time_constant_s <= 0.0:
+        s['rotor_speeds'] = u[0:4]
+    plant_kernel.update_mass(plants, 0)
+    return plants
 
 
-def scalar_model(params: DynamicsParams) -> ScalarModel:
-    """Fast closures for ``params`` (mass excluded; pass it per call). Cached."""
-    return _build_scalar_model(
-        tuple(params.inertia_kg_m2), params.arm_length_m, params.thrust_coeff_n_s2,
-        params.drag_torque_coeff_n_m_s2, params.rotor_inertia_kg_m2,
-        tuple(params.linear_drag_n_s_m), params.gravity_m_s2,
-        params.motor_time_constant_s)
+def _vector_of(plants) -> np.ndarray:
+    s = plants['state'][0]
+    return np.concatenate([s['position'], s['velocity'], s['quaternion'], s['body_rates'],
+                           s['rotor_speeds']])
 
 
 def _vector(value, size: int, name: str) -> np.ndarray:
@@ -422,11 +254,10 @@ def state_derivative(t: float, x, u, params: DynamicsParams) -> np.ndarray:
         speeds and the rotor-speed derivatives are zero.
     """
     del t
-    xv = _vector(x, STATE_SIZE, 'x')
-    uv = _vector(u, INPUT_SIZE, 'u')
-    model = scalar_model(params)
-    return np.array(model.derivative(xv.tolist(), uv[:4].tolist(), uv[4:].tolist(),
-                                     params.mass_kg))
+    plants = _flying(params, _vector(x, STATE_SIZE, 'x'), _vector(u, INPUT_SIZE, 'u'))
+    out = np.empty(STATE_SIZE)
+    plant_kernel.derivative(plants, 0, out)
+    return out
 
 
 def rk4_step(t: float, x, u, params: DynamicsParams, dt_s: float) -> np.ndarray:
@@ -453,15 +284,7 @@ def rk4_step(t: float, x, u, params: DynamicsParams, dt_s: float) -> np.ndarray:
     (17,) ndarray
         State at ``t + dt_s``.
     """
-    del t
-    if not (math.isfinite(dt_s) and dt_s > 0):
-        raise DynamicsInputError(f'dt_s must be finite and > 0, got {dt_s!r}')
-    xv = _vector(x, STATE_SIZE, 'x')
-    uv = _vector(u, INPUT_SIZE, 'u')
-    m = params.mass_kg
-    model = scalar_model(params)
-    return np.array(model.step(xv.tolist(), uv[:4].tolist(), uv[4:].tolist(),
-                               m, m, m, float(dt_s)))
+    return rk4_integrate(t, x, u, params, dt_s, 1)
 
 
 def rk4_integrate(t0_s: float, x0, u, params: DynamicsParams, dt_s: float,
@@ -480,14 +303,10 @@ def rk4_integrate(t0_s: float, x0, u, params: DynamicsParams, dt_s: float,
         raise DynamicsInputError(f'dt_s must be finite and > 0, got {dt_s!r}')
     if isinstance(n_steps, bool) or int(n_steps) != n_steps or n_steps < 0:
         raise DynamicsInputError(f'n_steps must be a non-negative integer, got {n_steps!r}')
-    xv = _vector(x0, STATE_SIZE, 'x0')
-    uv = _vector(u, INPUT_SIZE, 'u')
-    step = scalar_model(params).step
-    m = params.mass_kg
-    xs, cmd, force = xv.tolist(), uv[:4].tolist(), uv[4:].tolist()
-    for _ in range(int(n_steps)):
-        xs = step(xs, cmd, force, m, m, m, float(dt_s))
-    return np.array(xs)
+    plants = _flying(params, _vector(x0, STATE_SIZE, 'x0'), _vector(u, INPUT_SIZE, 'u'),
+                     float(dt_s))
+    plant_kernel.fly_free(plants, 0, int(n_steps))
+    return _vector_of(plants)
 
 
 # --------------------------------------------------------------------------

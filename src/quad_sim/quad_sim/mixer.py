@@ -30,6 +30,9 @@ rotor on a body axis at distance l from the centre, thrust along +z)::
   clockwise seen from above (angular velocity +z); rotors 2 and 4
   contribute ``+d O^2`` and spin clockwise (-z).
 
+The arithmetic is :mod:`quad_sim.plant_kernel`'s (the plant's held command
+is computed there); this module validates and reports.
+
 Saturation: the physical rotors cannot leave ``[omega_min, omega_max]``, so
 the inverse-mixed squared speeds are clipped per rotor to
 ``[omega_min^2, omega_max^2]`` (no re-prioritisation of axes: that is a
@@ -43,6 +46,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from quad_sim.plant_kernel import clip_speed_sq, forward_mix, inverse_mix
 
 
 class WrenchCommandError(ValueError):
@@ -87,6 +92,21 @@ class SaturationReport:
     rotor_speeds_rad_s: np.ndarray
     saturated_low: np.ndarray
     saturated_high: np.ndarray
+
+    @classmethod
+    def of_allocation(cls, values, speed_sq_min: float, speed_sq_max: float) -> 'SaturationReport':
+        """The report of one allocation.
+
+        ``values``: (16,) the clipped rotor speeds rad/s, the requested wrench,
+        the unclipped squared speeds rad^2/s^2 and the achieved wrench, 4 each
+        (the order of the plant kernel's state fields ``command`` ..
+        ``achieved_wrench``); ``speed_sq_min/max``: the rotor limits squared.
+        """
+        v = _readonly(values)
+        requested_sq = v[8:12]
+        return cls(v[4:8], v[12:16], requested_sq, v[0:4],
+                   _readonly(requested_sq < speed_sq_min, bool),
+                   _readonly(requested_sq > speed_sq_max, bool))
 
     @property
     def saturated(self) -> bool:
@@ -163,11 +183,9 @@ class Mixer:
         self.drag_torque_coeff_n_m_s2 = float(drag_torque_coeff_n_m_s2)
         self.rotor_speed_min_rad_s = float(rotor_speed_min_rad_s)
         self.rotor_speed_max_rad_s = float(rotor_speed_max_rad_s)
-        self._b = self.thrust_coeff_n_s2
-        self._lb = self.arm_length_m * self.thrust_coeff_n_s2
-        self._d = self.drag_torque_coeff_n_m_s2
-        self._sq_min = self.rotor_speed_min_rad_s ** 2
-        self._sq_max = self.rotor_speed_max_rad_s ** 2
+        self._coefficients = (self.thrust_coeff_n_s2,
+                              self.arm_length_m * self.thrust_coeff_n_s2,
+                              self.drag_torque_coeff_n_m_s2)
 
     @classmethod
     def from_vehicle(cls, vehicle) -> 'Mixer':
@@ -183,49 +201,21 @@ class Mixer:
                             self.drag_torque_coeff_n_m_s2)
 
     # -- forward, Eq. (9) --------------------------------------------------
-    def _forward(self, s1, s2, s3, s4) -> list[float]:
-        return [self._b * (s1 + s2 + s3 + s4), self._lb * (s4 - s2),
-                self._lb * (s3 - s1), self._d * (-s1 + s2 - s3 + s4)]
-
     def wrench_from_rotor_speeds_sq(self, rotor_speed_sq_rad2_s2) -> np.ndarray:
         """Eq. (9): squared rotor speeds (4,) rad^2/s^2 -> [U1 N, U2, U3, U4 N m]."""
-        s = _wrench_like(rotor_speed_sq_rad2_s2, 'rotor_speed_sq_rad2_s2')
-        return np.array(self._forward(*s))
+        s = wrench_values(rotor_speed_sq_rad2_s2, 'rotor_speed_sq_rad2_s2')
+        return np.array(forward_mix(*self._coefficients, *s))
 
     def wrench_from_rotor_speeds(self, rotor_speeds_rad_s) -> np.ndarray:
         """Eq. (9): rotor speeds (4,) rad/s -> [U1 N, U2, U3, U4 N m]."""
-        w = _wrench_like(rotor_speeds_rad_s, 'rotor_speeds_rad_s')
-        return np.array(self._forward(*(v * v for v in w)))
+        w = wrench_values(rotor_speeds_rad_s, 'rotor_speeds_rad_s')
+        return np.array(forward_mix(*self._coefficients, *(v * v for v in w)))
 
     # -- inverse -------------------------------------------------------------
-    def _inverse(self, u1, u2, u3, u4) -> list[float]:
-        # Closed form of A^-1: with T = U1/b, Y = U4/d the pairs (1, 3) and
-        # (2, 4) share (T - Y)/2 and (T + Y)/2; U3, U2 split each pair.
-        t, y = u1 / self._b, u4 / self._d
-        ro, pi = u2 / self._lb, u3 / self._lb
-        a, c = 0.25 * (t - y), 0.25 * (t + y)
-        return [a - 0.5 * pi, c - 0.5 * ro, a + 0.5 * pi, c + 0.5 * ro]
-
     def rotor_speeds_sq_from_wrench(self, wrench) -> np.ndarray:
         """Inverse of Eq. (9), unclipped: wrench (4,) -> Omega^2 (4,) rad^2/s^2."""
-        u = _wrench_like(wrench, 'wrench')
-        return np.array(self._inverse(*u))
-
-    def clipped_rotor_speeds(self, wrench) -> list[float]:
-        """The rotor speeds of :meth:`allocate`, (4,) rad/s, without building its report.
-
-        The offline engine's hot path: the same arithmetic as ``allocate``
-        (so the same floats), none of its arrays. Same errors.
-        """
-        try:
-            u1, u2, u3, u4 = (float(v) for v in wrench)
-        except (TypeError, ValueError):
-            u1 = u2 = u3 = u4 = math.nan      # wrong shape: let _wrench_like say so
-        if not math.isfinite(u1 + u2 + u3 + u4):
-            u1, u2, u3, u4 = _wrench_like(wrench, 'wrench')   # raises if not finite
-        lo, hi = self._sq_min, self._sq_max
-        return [math.sqrt(lo if s < lo else hi if s > hi else s)
-                for s in self._inverse(u1, u2, u3, u4)]
+        u = wrench_values(wrench, 'wrench')
+        return np.array(inverse_mix(*self._coefficients, *u))
 
     def allocate(self, wrench) -> SaturationReport:
         """Inverse-mix a wrench and clip each rotor to its speed limits.
@@ -245,21 +235,17 @@ class Mixer:
         WrenchCommandError
             Wrong shape or a non-finite component (named in the message).
         """
-        u = _wrench_like(wrench, 'wrench')
-        req = self._inverse(*u)
-        lo, hi = self._sq_min, self._sq_max
-        clipped = [lo if s < lo else hi if s > hi else s for s in req]
-        return SaturationReport(
-            requested_wrench=_readonly(u),
-            achieved_wrench=_readonly(self._forward(*clipped)),
-            rotor_speed_sq_requested_rad2_s2=_readonly(req),
-            rotor_speeds_rad_s=_readonly([math.sqrt(s) for s in clipped]),
-            saturated_low=_readonly([s < lo for s in req], bool),
-            saturated_high=_readonly([s > hi for s in req], bool),
-        )
+        u = wrench_values(wrench, 'wrench')
+        req = inverse_mix(*self._coefficients, *u)
+        lo, hi = self.rotor_speed_min_rad_s ** 2, self.rotor_speed_max_rad_s ** 2
+        clipped = [clip_speed_sq(s, lo, hi) for s in req]
+        return SaturationReport.of_allocation(
+            [math.sqrt(s) for s in clipped] + u + list(req)
+            + list(forward_mix(*self._coefficients, *clipped)), lo, hi)
 
 
-def _wrench_like(value, name: str) -> list[float]:
+def wrench_values(value, name: str) -> list[float]:
+    """``value`` as 4 finite floats; WrenchCommandError naming the first bad one."""
     arr = np.asarray(value, dtype=float)
     if arr.shape != (4,):
         raise WrenchCommandError(f'{name} must have shape (4,), got {arr.shape}')

@@ -2,7 +2,11 @@
 
 Pure module (no ROS): the ``quad_sim`` node and the offline engine both drive
 this class with the same calls (set the held inputs, then ``advance`` by a
-whole number of RK4 substeps), so they produce the same trajectory.
+whole number of RK4 substeps), so they produce the same trajectory. The
+class validates and reports; every substep is computed by
+:mod:`quad_sim.plant_kernel` on the plant's :attr:`Plant.record` (one row of
+its ``PLANT`` dtype), the same compiled code the batch engine and the tuner
+step.
 
 Ground contact (DESIGN.md section 2) is an exact constraint, not a spring:
 
@@ -35,11 +39,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quad_sim import plant_kernel as pk
 from quad_sim.dynamics import (STATE_SIZE, DynamicsParams, euler_zyx_from_quaternion,
-                               rotate_world_to_body, rotation_matrix_from_quaternion,
-                               scalar_model)
-from quad_sim.mixer import Mixer, SaturationReport
-from quad_sim.payload import FlowProfile, PayloadModel
+                               rotate_world_to_body, rotation_matrix_from_quaternion)
+from quad_sim.mixer import Mixer, SaturationReport, WrenchCommandError, wrench_values
+from quad_sim.payload import (DropError, FlowProfile, PayloadMassError, finite_number,
+                              flow_event)
 
 # Tolerance on "whole number of substeps", in substeps.
 _SUBSTEP_TOLERANCE = 1e-6
@@ -49,6 +54,24 @@ _QUAT_NORM_TOLERANCE = 1e-6
 
 class PlantInputError(ValueError):
     """An argument of :class:`Plant` (state, duration, force, dt) is invalid."""
+
+
+class PlantDivergedError(ValueError):
+    """The integrated state is no longer finite."""
+
+
+#: The plant's (17,) state vector (layout of :mod:`quad_sim.dynamics`) is the
+#: first five fields of the kernel's state, contiguous float64.
+_VECTOR_FIELDS = ('position', 'velocity', 'quaternion', 'body_rates', 'rotor_speeds')
+assert list(pk.PLANT_STATE.names[:5]) == list(_VECTOR_FIELDS) and \
+    pk.PLANT_STATE.fields['rotor_speeds'][1] == (STATE_SIZE - 4) * 8
+_STATE_OFFSET = pk.PLANT.fields['state'][1]
+#: The held command's allocation, the values of a SaturationReport, is the
+#: fields command, wrench, speed_sq_requested and achieved_wrench, contiguous.
+_ALLOCATION_FIELDS = ('command', 'wrench', 'speed_sq_requested', 'achieved_wrench')
+assert [pk.PLANT_STATE.fields[name][1] for name in _ALLOCATION_FIELDS] == \
+    [pk.PLANT_STATE.fields['command'][1] + 32 * k for k in range(4)]
+_ALLOCATION_OFFSET = _STATE_OFFSET + pk.PLANT_STATE.fields['command'][1]
 
 
 def _readonly(values) -> np.ndarray:
@@ -89,6 +112,12 @@ class PlantState:
             raise PlantInputError(f'state vector must have shape ({STATE_SIZE},), got {v.shape}')
         return cls(_readonly(v[0:3]), _readonly(v[3:6]), _readonly(v[6:10]),
                    _readonly(v[10:13]), _readonly(v[13:17]))
+
+    @classmethod
+    def of_values(cls, x: np.ndarray) -> 'PlantState':
+        """:meth:`from_vector` of a (17,) float array known good: one copy, five views."""
+        v = _readonly(x)
+        return cls(v[0:3], v[3:6], v[6:10], v[10:13], v[13:17])
 
     def as_vector(self) -> np.ndarray:
         """(17,) state vector, layout of :mod:`quad_sim.dynamics`."""
@@ -176,11 +205,13 @@ class Plant:
         Shorthand for the default state (level, yaw 0, at rest, rotors at
         the minimum speed) at another world position: z = 0 rests on the
         ground, z > 0 starts airborne. Not together with ``state``.
+    substeps : int
+        RK4 substeps of one :meth:`end_tick` (the schedule's per tick).
 
     Raises
     ------
     PlantInputError
-        Bad ``physics_dt_s`` or state.
+        Bad ``physics_dt_s``, ``substeps`` or state.
     quad_sim.payload.PayloadMassError
         ``payload_kg`` outside [0, max_payload_kg].
 
@@ -192,10 +223,12 @@ class Plant:
     """
 
     def __init__(self, vehicle, physics_dt_s: float = 1e-3, payload_kg: float | None = None,
-                 state=None, position_m=None):
+                 state=None, position_m=None, substeps: int = 1):
         if not (isinstance(physics_dt_s, (int, float)) and math.isfinite(physics_dt_s)
                 and physics_dt_s > 0):
             raise PlantInputError(f'physics_dt_s must be finite and > 0, got {physics_dt_s!r}')
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise PlantInputError(f'substeps must be an integer >= 1, got {substeps!r}')
         tau = vehicle.motor_time_constant_s
         if tau > 0 and physics_dt_s > tau:
             raise PlantInputError(
@@ -204,20 +237,11 @@ class Plant:
         self._vehicle = vehicle
         self._dt = float(physics_dt_s)
         self._mixer = Mixer.from_vehicle(vehicle)
-        self._params = DynamicsParams.from_vehicle(vehicle)
-        model = scalar_model(self._params)
-        self._deriv = model.derivative
-        self._step = model.step
-        self._lagged = model.lagged_motors
-        self._inv_tau = 1.0 / tau if self._lagged else 0.0
-        self._b = float(vehicle.thrust_coeff_n_s2)
-        self._g = float(vehicle.gravity_m_s2)
-
         payload = vehicle.max_payload_kg if payload_kg is None else payload_kg
-        self._payload = PayloadModel(vehicle.airframe_mass_kg, payload,
-                                     capacity_kg=vehicle.max_payload_kg, time_s=0.0)
-        self._steps = 0
-        self._force = [0.0, 0.0, 0.0]
+        payload = finite_number(payload, 'payload_kg', PayloadMassError)
+        if not 0 <= payload <= vehicle.max_payload_kg:
+            raise PayloadMassError(f'payload_kg must be in [0, {vehicle.max_payload_kg}] kg, '
+                                   f'got {payload_kg!r}')
 
         if state is not None and position_m is not None:
             raise PlantInputError('give either state or position_m, not both')
@@ -230,13 +254,36 @@ class Plant:
             x = self._validated_state(pos + [0.0] * 6 + [1.0, 0.0, 0.0, 0.0] + [w_min] * 4)
         else:
             x = self._validated_state(state)
-        self._x = x
-        self._on_ground = x[2] == 0.0
-        # Held command: the state's rotor speeds (so a given state is consistent).
-        self._cmd = list(x[13:17])
-        self._held_wrench = None
-        self._saturation = self._mixer.allocate(
-            self._mixer.wrench_from_rotor_speeds(self._cmd))
+
+        pk.warm_up()             # no kernel is loaded later, inside a tick
+        #: The kernel's row of this plant (:data:`quad_sim.plant_kernel.PLANT`, length 1).
+        self.record = pk.new_plants(1)
+        p = self.record['params']
+        dyn = DynamicsParams.from_vehicle(vehicle)
+        dyn.fill_kernel_params(p, self._dt, substeps)
+        p['speed_sq_min'] = self._mixer.rotor_speed_min_rad_s ** 2
+        p['speed_sq_max'] = self._mixer.rotor_speed_max_rad_s ** 2
+        p['airframe_mass_kg'] = vehicle.airframe_mass_kg
+        p['log_contacts'] = True
+        self._state = self.record['state']
+        self._x = np.ndarray((STATE_SIZE,), np.float64, buffer=self.record,
+                             offset=_STATE_OFFSET)
+        self._allocation = np.ndarray((16,), np.float64, buffer=self.record,
+                                      offset=_ALLOCATION_OFFSET)
+        self._x[:] = x
+        s = self._state
+        s['on_ground'] = x[2] == 0.0
+        s['ref_payload_kg'] = payload
+        # Held command: the state's rotor speeds (so a given state is consistent),
+        # reported as the wrench they make.
+        s['command'] = x[13:17]
+        sq = [w * w for w in x[13:17]]
+        s['speed_sq_requested'] = sq
+        s['wrench'] = s['achieved_wrench'] = pk.forward_mix(
+            float(p['b'][0]), float(p['lb'][0]), float(p['d'][0]), *sq)
+        pk.update_mass(self.record, 0)
+        self._flow: FlowProfile | None = None
+        self._report: SaturationReport | None = None
 
     # ------------------------------------------------------------------
     def _validated_state(self, state) -> list[float]:
@@ -266,6 +313,19 @@ class Plant:
         return v.tolist()
 
     # -- inputs ----------------------------------------------------------
+    def _hold(self, wrench) -> int:
+        try:
+            u1, u2, u3, u4 = wrench
+            status = pk.hold_command(self.record, 0, float(u1), float(u2), float(u3),
+                                     float(u4))
+        except (TypeError, ValueError):
+            status = pk.STATUS_BAD_COMMAND
+        if status == pk.STATUS_BAD_COMMAND:
+            wrench_values(wrench, 'wrench')      # raises, naming the bad component
+            raise WrenchCommandError(f'wrench {wrench!r} is not valid')
+        self._report = None
+        return status
+
     def set_command(self, wrench) -> SaturationReport:
         """Hold a wrench command from now on: inverse mixer + rotor-limit clip.
 
@@ -284,34 +344,26 @@ class Plant:
         quad_sim.mixer.WrenchCommandError
             Wrong shape or non-finite component (the held command is kept).
         """
-        report = self._mixer.allocate(wrench)
-        self._saturation = report
-        self._held_wrench = None
-        self._cmd = report.rotor_speeds_rad_s.tolist()
-        if not self._lagged:
-            self._x[13:17] = self._cmd
-        return report
+        self._hold(wrench)
+        return self.saturation
 
-    def hold_command(self, wrench) -> None:
+    def hold_command(self, wrench) -> bool:
         """:meth:`set_command` without building the saturation report now.
 
-        The same held rotor speeds (the same floats); :attr:`saturation` is
-        computed when asked. The offline engine's hot path.
+        The same held rotor speeds; :attr:`saturation` is built when asked.
+        Returns whether a rotor was clipped.
         """
-        self._cmd = self._mixer.clipped_rotor_speeds(wrench)
-        self._held_wrench = tuple(float(u) for u in wrench)
-        self._saturation = None
-        if not self._lagged:
-            self._x[13:17] = self._cmd
+        return self._hold(wrench) == pk.STATUS_SATURATED
 
     def set_disturbance_force(self, force_world_n) -> None:
         """Hold an external force from now on, (3,) N, world ENU."""
         f = np.asarray(force_world_n, dtype=float)
         if f.shape != (3,):
             raise PlantInputError(f'disturbance force must have shape (3,), got {f.shape}')
-        if not np.all(np.isfinite(f)):
+        event = _event(pk.FORCE)
+        event['force_n'] = f
+        if pk.apply_event(self.record, 0, event, 0) != pk.STATUS_OK:
             raise PlantInputError(f'disturbance force must be finite, got {f.tolist()}')
-        self._force = f.tolist()
 
     def drop_payload(self, mass_kg: float) -> float:
         """Airdrop ``mass_kg`` now; return the new total mass, kg.
@@ -321,8 +373,17 @@ class Plant:
         quad_sim.payload.DropError
             Negative, NaN, or more than the remaining payload.
         """
-        self._payload.drop(mass_kg)
-        return self._payload.mass_kg
+        m = finite_number(mass_kg, 'drop mass_kg', DropError)
+        event = _event(pk.DROP)
+        event['mass_kg'] = m
+        status = pk.apply_event(self.record, 0, event, 0)
+        if status == pk.STATUS_BAD_MASS:
+            raise DropError(f'drop mass_kg must be >= 0, got {mass_kg!r}')
+        if status == pk.STATUS_EXCEEDS_PAYLOAD:
+            raise DropError(
+                f'drop mass_kg {m!r} exceeds the remaining payload {self.payload_kg!r} kg '
+                f'(mass would fall below the airframe mass {self._vehicle.airframe_mass_kg} kg)')
+        return self.mass_kg
 
     def set_flow(self, profile, points=None) -> None:
         """Replace the payload flow profile from now on (None stops it).
@@ -339,11 +400,16 @@ class Plant:
         Raises
         ------
         quad_sim.payload.FlowProfileError
-            Negative or non-finite rate, bad times.
+            Negative or non-finite rate, bad times, too many points.
         """
         if points is not None:
             profile = FlowProfile(profile, points)
-        self._payload.set_flow(profile)
+        pk.apply_event(self.record, 0, flow_event(profile), 0)
+        self._flow = profile
+
+    def apply(self, events: np.ndarray, j: int) -> int:
+        """Apply ``events[j]`` (:data:`quad_sim.plant_kernel.EVENT`) now; the kernel's status."""
+        return pk.apply_event(self.record, 0, events, j)
 
     # -- read-outs -------------------------------------------------------------
     @property
@@ -364,17 +430,17 @@ class Plant:
     @property
     def step_count(self) -> int:
         """Substeps integrated since construction."""
-        return self._steps
+        return int(self._state['steps'][0])
 
     @property
     def time_s(self) -> float:
         """Simulation time, s (= step_count * physics_dt_s)."""
-        return self._steps * self._dt
+        return self.step_count * self._dt
 
     @property
     def state(self) -> PlantState:
         """Current state snapshot."""
-        return PlantState.from_vector(self._x)
+        return PlantState.of_values(self._x)
 
     @property
     def state_values(self) -> tuple[float, ...]:
@@ -382,65 +448,67 @@ class Plant:
 
         What :attr:`state` holds, without its five arrays: for hot loops.
         """
-        return tuple(self._x)
+        return tuple(self._x.tolist())
 
     @property
     def state_vector(self) -> np.ndarray:
         """Current (17,) state vector (a copy)."""
-        return np.array(self._x)
+        return self._x.copy()
 
     @property
     def mass_kg(self) -> float:
         """Current total mass, kg."""
-        return self._payload.mass_kg
+        return float(self._state['mass_kg'][0])
 
     @property
     def payload_kg(self) -> float:
         """Current payload, kg."""
-        return self._payload.payload_kg
+        return float(self._state['payload_kg'][0])
 
     @property
     def flow(self) -> FlowProfile | None:
         """Active flow profile, or None."""
-        return self._payload.flow
+        return self._flow
 
     @property
     def payload_empty_time_s(self) -> float | None:
         """When the payload reached 0, or None."""
-        return self._payload.empty_time_s
+        t = float(self._state['empty_time_s'][0])
+        return None if math.isnan(t) else t
 
     @property
     def on_ground(self) -> bool:
         """True while resting on the ground."""
-        return self._on_ground
+        return bool(self._state['on_ground'][0])
 
     @property
     def disturbance_force_n(self) -> np.ndarray:
         """Held external force, (3,) N, world ENU."""
-        return _readonly(self._force)
+        return _readonly(self._state['force'][0])
 
     @property
     def saturation(self) -> SaturationReport:
         """Report of the held command's allocation."""
-        if self._saturation is None:
-            self._saturation = self._mixer.allocate(self._held_wrench)
-        return self._saturation
+        if self._report is None:
+            p = self.record['params'][0]
+            self._report = SaturationReport.of_allocation(self._allocation, p['speed_sq_min'],
+                                                          p['speed_sq_max'])
+        return self._report
 
     @property
     def wrench_command(self) -> np.ndarray:
         """Held requested wrench [U1 N, U2, U3, U4 N m]."""
-        return self.saturation.requested_wrench
+        return _readonly(self._state['wrench'][0])
 
     @property
     def rotor_speed_command_rad_s(self) -> np.ndarray:
         """Held (clipped) rotor speed command, (4,) rad/s."""
-        return _readonly(self._cmd)
+        return _readonly(self._state['command'][0])
 
-    def _current_derivative(self) -> list[float] | None:
-        m = self._payload.mass_kg
-        if self._on_ground and not self._lift_off_holds(m):
-            return None
-        return self._deriv(self._x, self._cmd, self._force, m)
+    def _current_derivative(self) -> np.ndarray:
+        out = np.empty(STATE_SIZE)
+        pk.derivative(self.record, 0, out)
+        return out
 
     @property
     def linear_acceleration_m_s2(self) -> np.ndarray:
@@ -449,112 +517,14 @@ class Plant:
         Zero while resting (unless the lift-off condition already holds).
         Reflects a drop or a new command at once.
         """
-        d = self._current_derivative()
-        return _readonly([0.0, 0.0, 0.0] if d is None else d[3:6])
+        return _readonly(self._current_derivative()[3:6])
 
     @property
     def angular_acceleration_rad_s2(self) -> np.ndarray:
         """Body angular acceleration now, (3,) rad/s^2, base_link FLU."""
-        d = self._current_derivative()
-        return _readonly([0.0, 0.0, 0.0] if d is None else d[10:13])
+        return _readonly(self._current_derivative()[10:13])
 
     # -- integration -----------------------------------------------------------
-    def _lift_off_holds(self, mass_kg: float) -> bool:
-        x = self._x
-        w1, w2, w3, w4 = (self._cmd if not self._lagged else x[13:17])
-        thrust = self._b * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)
-        r33 = 1.0 - 2.0 * (x[6] * x[6] + x[7] * x[7])
-        return r33 * thrust + self._force[2] > mass_kg * self._g
-
-    def _rest(self, dt_s: float) -> None:
-        """Resting for dt_s: only the rotor lag evolves (same RK4 polynomial as in flight)."""
-        if not self._lagged:
-            return
-        z = dt_s * self._inv_tau
-        gain = 1.0 - z + z * z / 2.0 - z ** 3 / 6.0 + z ** 4 / 24.0   # RK4 on a linear lag
-        x, cmd = self._x, self._cmd
-        for i in range(4):
-            x[13 + i] = cmd[i] + (x[13 + i] - cmd[i]) * gain
-
-    def _flight_step(self, t_s: float, dt_s: float) -> list[float]:
-        mass_at = self._payload.mass_at
-        if self._payload.flow is None:
-            m0 = mh = m1 = mass_at(t_s)
-        else:
-            m0, mh, m1 = mass_at(t_s), mass_at(t_s + 0.5 * dt_s), mass_at(t_s + dt_s)
-        return self._step(self._x, self._cmd, self._force, m0, mh, m1, dt_s)
-
-    def _locate_touchdown(self, t_s: float, dt_s: float, z_end: float) -> tuple[float, list]:
-        """Step length in (0, dt_s] at which z crosses 0, and the state there."""
-        a, fa = 0.0, self._x[2]
-        b, fb = dt_s, z_end
-        best = (dt_s, None)
-        side = 0
-        for _ in range(60):
-            c = (a * fb - b * fa) / (fb - fa)
-            if not a < c < b:
-                c = 0.5 * (a + b)
-            xc = self._flight_step(t_s, c)
-            fc = xc[2]
-            best = (c, xc)
-            if fc == 0.0 or (b - a) <= 1e-13 * dt_s or abs(fc) < 1e-14:
-                break
-            if fc > 0.0:
-                a, fa = c, fc
-                if side == 1:
-                    fb *= 0.5
-                side = 1
-            else:
-                b, fb = c, fc
-                if side == -1:
-                    fa *= 0.5
-                side = -1
-        return best
-
-    def _touch_down(self, x: list[float]) -> tuple[float, float, float]:
-        impact = (x[3], x[4], x[5])
-        qx, qy, qz, qw = x[6:10]
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        x[2] = 0.0
-        x[3:6] = [0.0, 0.0, 0.0]
-        x[6:10] = [0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)]
-        x[10:13] = [0.0, 0.0, 0.0]
-        self._x = x
-        self._on_ground = True
-        return impact
-
-    def _substep(self, events: list) -> None:
-        dt = self._dt
-        t = self._steps * dt
-        t_end = t + dt
-        remaining = dt
-        # At most: (rest | fly) -> touch down -> (rest | lift off and fly).
-        for _ in range(3):
-            if self._on_ground:
-                if self._lift_off_holds(self._payload.mass_at(t)):
-                    self._on_ground = False
-                    events.append(ContactEvent(t, ContactKind.LIFTOFF, (0.0, 0.0, 0.0)))
-                else:
-                    self._rest(remaining)
-                    return
-            xn = self._flight_step(t, remaining)
-            if xn[2] >= 0.0:
-                self._x = xn
-                return
-            if self._x[2] <= 0.0:
-                tau, xc = 0.0, list(self._x)
-            else:
-                tau, xc = self._locate_touchdown(t, remaining, xn[2])
-            impact = self._touch_down(xc)
-            t = t + tau
-            events.append(ContactEvent(t, ContactKind.TOUCHDOWN, impact))
-            remaining = t_end - t
-            if remaining <= 0.0:
-                return
-        # Unreachable in practice (each pass either returns or touches down once
-        # with zero velocity); stay at rest for safety.
-        self._rest(remaining)
-
     def advance(self, duration_s: float) -> AdvanceReport:
         """Integrate ``duration_s`` in RK4 substeps of ``physics_dt_s``.
 
@@ -572,6 +542,8 @@ class Plant:
         ------
         PlantInputError
             Negative, non-finite, or not a whole number of substeps.
+        PlantDivergedError
+            The state became non-finite.
         """
         if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s)
                 and duration_s >= 0):
@@ -588,13 +560,74 @@ class Plant:
         """Integrate ``n_steps`` RK4 substeps (see :meth:`advance`)."""
         if isinstance(n_steps, bool) or int(n_steps) != n_steps or n_steps < 0:
             raise PlantInputError(f'n_steps must be a non-negative integer, got {n_steps!r}')
+        empty_before = self.payload_empty_time_s
+        events = self._integrate(self.step_count + int(n_steps))
+        empty = self.payload_empty_time_s
+        return AdvanceReport(tuple(events), empty if empty != empty_before else None)
+
+    def end_tick(self, wrench) -> bool:
+        """Hold ``wrench`` (as :meth:`hold_command`) and integrate ``substeps`` substeps.
+
+        One kernel call: the simulator's tick. Returns whether a rotor was
+        clipped; the contact events are not reported.
+        """
+        target = self.step_count + int(self.record['params']['substeps'][0])
+        try:
+            u1, u2, u3, u4 = wrench
+            status = pk.end_tick(self.record, 0, float(u1), float(u2), float(u3), float(u4))
+        except (TypeError, ValueError):
+            status = pk.STATUS_BAD_COMMAND
+        if status == pk.STATUS_BAD_COMMAND:
+            self._hold(wrench)                   # raises, naming the bad component
+        self._report = None
+        if status == pk.STATUS_LOG_FULL or self._state['contacts'][0]:
+            self._integrate(target, status)
+        elif status == pk.STATUS_DIVERGED:
+            self._diverged()
+        return bool(self._state['saturated'][0])
+
+    def _integrate(self, target: int, status=None) -> list[ContactEvent]:
+        """Advance until the clock is at substep ``target``; the contacts on the way.
+
+        ``status``: of a kernel call already made (its contacts not read yet).
+        """
         events: list[ContactEvent] = []
-        empty_time = None
-        payload = self._payload
-        for _ in range(int(n_steps)):
-            self._substep(events)
-            self._steps += 1
-            t_empty = payload.advance_to(self._steps * self._dt)
-            if t_empty is not None:
-                empty_time = t_empty
-        return AdvanceReport(tuple(events), empty_time)
+        s = self._state
+        while True:
+            if status is None:
+                s['contacts'] = 0
+                status = pk.advance(self.record, 0, target - self.step_count)
+            count = int(s['contacts'][0])
+            if count:
+                row = s[0]
+                events += [ContactEvent(float(row['contact_time_s'][k]),
+                                        _CONTACT_KINDS[int(row['contact_kind'][k])],
+                                        tuple(row['contact_velocity'][k].tolist()))
+                           for k in range(count)]
+                s['contacts'] = 0
+            if status == pk.STATUS_DIVERGED:
+                self._diverged()
+            if status != pk.STATUS_LOG_FULL and self.step_count >= target:
+                return events
+            status = None
+
+    def _diverged(self):
+        raise PlantDivergedError(f'the plant state is not finite at t = {self.time_s:.6f} s: '
+                                 f'{self._x.tolist()}')
+
+
+_CONTACT_KINDS = {pk.LIFTOFF: ContactKind.LIFTOFF, pk.TOUCHDOWN: ContactKind.TOUCHDOWN}
+
+
+def _event(kind: int) -> np.ndarray:
+    event = pk.new_records(pk.EVENT)
+    event['kind'] = kind
+    return event
+
+
+def batch_records(plants) -> np.ndarray:
+    """The records of several plants as one batch array (copies; no contact log)."""
+    records = pk.records(np.concatenate([plant.record for plant in plants]))
+    records['params']['log_contacts'] = False
+    records['state']['contacts'] = 0
+    return records

@@ -22,9 +22,13 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Sequence, Union
 
+import numpy as np
+
 from quad_common.config import Schedule, VehicleParams
 from quad_common.lockstep import EventQueue
 
+from quad_sim import plant_kernel
+from quad_sim.payload import FlowProfile, flow_event
 from quad_sim.plant import Plant
 
 
@@ -106,7 +110,7 @@ class SimulatorCore:
         self.vehicle = vehicle
         self.schedule = schedule
         self.plant = Plant(vehicle, physics_dt_s=schedule.physics_dt_s, payload_kg=payload_kg,
-                           position_m=initial_position_m)
+                           position_m=initial_position_m, substeps=schedule.physics_substeps)
         self.events: EventQueue[Event] = EventQueue()
         self.tick = 0
         self._processed_ns = -1      # t_k of the newest tick whose events were applied
@@ -163,16 +167,55 @@ class SimulatorCore:
         engine's hot path, same trajectory).
         """
         saturation = None
-        if wrench_command is not None:
+        if wrench_command is None:
+            self.plant.advance_steps(self.schedule.physics_substeps)
+        else:
             if not all(math.isfinite(u) for u in wrench_command):
                 raise EventError(f'wrench command {tuple(wrench_command)} is not finite')
+            self.plant.end_tick(wrench_command)
             if report:
-                saturation = self.plant.set_command(wrench_command)
-            else:
-                self.plant.hold_command(wrench_command)
-        self.plant.advance_steps(self.schedule.physics_substeps)
+                saturation = self.plant.saturation
         self.tick += 1
         return saturation
+
+    def pending_events(self) -> np.ndarray:
+        """The queued events as kernel events (``plant_kernel.EVENT``), in the order they apply.
+
+        ``stamp_ns`` is the time each is due. A flow profile (or a drop mass
+        that is not a number) the plant would refuse is left out, as
+        :meth:`begin_tick` refuses it; the kernel checks the rest when it applies.
+        """
+        rows = []
+        for due_ns, event in self.events.pending():
+            try:
+                row = event_record(event)
+            except ValueError:          # a profile or a mass the plant refuses
+                continue
+            row['stamp_ns'] = due_ns
+            rows.append(row)
+        return plant_kernel.records(np.concatenate(rows)) if rows else \
+            plant_kernel.new_records(plant_kernel.EVENT, 0)
+
+
+def event_record(event: Event) -> np.ndarray:
+    """The kernel event (a length-1 ``plant_kernel.EVENT``) of a simulator event.
+
+    Raises FlowProfileError for a flow profile the plant refuses.
+    """
+    if isinstance(event, PayloadFlow):
+        return flow_event(FlowProfile(event.start_ns * 1e-9, event.profile))
+    row = plant_kernel.new_records(plant_kernel.EVENT)
+    if isinstance(event, PayloadDrop):
+        row['kind'] = plant_kernel.DROP
+        row['mass_kg'] = float(event.mass_kg)
+    elif isinstance(event, DisturbanceForce):
+        row['kind'] = plant_kernel.FORCE
+        force = np.asarray(event.force_n, dtype=float)
+        # The plant refuses another shape; a NaN is refused alike.
+        row['force_n'] = force if force.shape == (3,) else math.nan
+    else:
+        raise TypeError(f'unknown event {event!r}')
+    return row
 
 
 def _order_key(event: Event):

@@ -1,4 +1,8 @@
-"""Variable mass: exact flow integral, tank empty, airdrop, input checks."""
+"""Variable mass: exact flow integral, tank empty, airdrop, input checks.
+
+The payload is the plant's (:class:`~quad_sim.plant.Plant` resting on the
+ground, 9 kg airframe, 16 kg capacity), stepped by its compiled kernel.
+"""
 
 import math
 
@@ -6,8 +10,18 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from quad_sim.payload import (DropError, FlowProfile, FlowProfileError, PayloadError,
-                              PayloadMassError, PayloadModel)
+from quad_common.config import load_vehicle
+from quad_sim.payload import DropError, FlowProfile, FlowProfileError, PayloadError, PayloadMassError
+from quad_sim.plant import Plant
+
+VEHICLE = load_vehicle()
+
+
+def payload_model(payload_kg, time_s=0.0):
+    """A plant resting on the ground with ``payload_kg`` on board, its clock at ``time_s``."""
+    plant = Plant(VEHICLE, payload_kg=payload_kg)
+    plant.advance(time_s)
+    return plant
 
 # Rate profile: 0.1 kg/s at t = 2 s, up to 0.3 at 12 s, down to 0.05 at 22 s, held.
 START_S = 2.0
@@ -62,61 +76,59 @@ def test_time_of_cumulative_inverts_cumulative():
 
 
 def test_flow_empties_at_commanded_rate_and_stops_at_airframe_mass():
-    model = PayloadModel(airframe_mass_kg=9.0, payload_kg=4.0, capacity_kg=16.0)
+    model = payload_model(4.0)
     model.set_flow(FlowProfile(START_S, POINTS))
-    dt = 1e-3
     empty_at = None
-    for k in range(1, 40001):
-        t = k * dt
-        hit = model.advance_to(t)
+    for k in range(1, 17):
+        t = k * 2.5
+        hit = model.advance_steps(2500).payload_empty_time_s
         if hit is not None:
             empty_at = hit
-        if k % 2500 == 0:
-            expected = max(0.0, 4.0 - released_reference(0.0, t))
-            assert model.payload_kg == pytest.approx(expected, abs=1e-11)
+        expected = max(0.0, 4.0 - released_reference(0.0, t))
+        assert model.payload_kg == pytest.approx(expected, abs=1e-11)
     # 3.75 kg by 22 s, the last 0.25 kg at 0.05 kg/s: empty at 27 s exactly.
     assert empty_at == pytest.approx(27.0, abs=1e-12)
-    assert model.empty_time_s == empty_at and model.is_empty
+    assert model.payload_empty_time_s == empty_at
     assert model.payload_kg == 0.0 and model.mass_kg == 9.0
-    model.advance_to(100.0)
+    model.advance(60.0)
     assert model.mass_kg == 9.0
 
 
 def test_flow_set_late_does_not_release_retroactively():
-    model = PayloadModel(9.0, 16.0, time_s=10.0)
+    model = payload_model(16.0, time_s=10.0)
     model.set_flow(FlowProfile.constant(0.0, 0.5))
     assert model.payload_kg == 16.0
-    model.advance_to(12.0)
+    model.advance(2.0)
     assert model.payload_kg == pytest.approx(15.0, abs=1e-14)
 
 
 def test_drop_reduces_mass_at_once_and_combines_with_flow():
-    model = PayloadModel(9.0, 16.0)
+    model = payload_model(16.0)
     assert model.mass_kg == 25.0
-    assert model.drop(2.5) == 13.5
-    assert model.mass_kg == 22.5
+    assert model.drop_payload(2.5) == 22.5
+    assert model.payload_kg == 13.5
     model.set_flow(FlowProfile.constant(0.0, 0.1))
-    model.advance_to(10.0)
-    assert model.payload_kg == pytest.approx(12.5, abs=1e-13)
-    model.drop(2.5)
-    model.advance_to(20.0)
-    assert model.payload_kg == pytest.approx(9.0, abs=1e-13)
+    model.advance(10.0)
+    assert model.payload_kg == pytest.approx(12.5, abs=1e-12)
+    model.drop_payload(2.5)
+    model.advance(10.0)
+    assert model.payload_kg == pytest.approx(9.0, abs=1e-12)
     # the whole remainder may be dropped; then the mass is the airframe's
-    model.drop(model.payload_kg)
-    assert model.mass_kg == 9.0 and model.is_empty and model.empty_time_s == 20.0
+    model.drop_payload(model.payload_kg)
+    assert model.mass_kg == 9.0 and model.payload_empty_time_s == pytest.approx(20.0, abs=1e-12)
 
 
 def test_drop_exactly_remaining_tolerates_round_off():
-    model = PayloadModel(9.0, 2.5)
-    model.drop(2.5 + 1e-12)
+    model = payload_model(2.5)
+    model.drop_payload(2.5 + 1e-12)
     assert model.payload_kg == 0.0
 
 
 @pytest.mark.parametrize('bad', [-0.1, float('nan'), float('inf'), 16.5, True, 'x'])
 def test_invalid_drop_rejected_naming_value(bad):
-    model = PayloadModel(9.0, 16.0)
+    model = payload_model(16.0)
     with pytest.raises(DropError) as info:
-        model.drop(bad)
+        model.drop_payload(bad)
     assert isinstance(info.value, ValueError) and isinstance(info.value, PayloadError)
     assert repr(bad) in str(info.value) or str(bad) in str(info.value)
     assert model.payload_kg == 16.0
@@ -139,11 +151,13 @@ def test_invalid_flow_profile_rejected(points, fragment):
 
 def test_invalid_payload_masses_rejected():
     with pytest.raises(PayloadMassError, match='payload_kg'):
-        PayloadModel(9.0, 17.0, capacity_kg=16.0)
+        Plant(VEHICLE, payload_kg=17.0)
     with pytest.raises(PayloadMassError, match='payload_kg'):
-        PayloadModel(9.0, -1.0)
-    with pytest.raises(PayloadMassError, match='airframe'):
-        PayloadModel(0.0, 1.0)
-    model = PayloadModel(9.0, 1.0, time_s=5.0)
-    with pytest.raises(PayloadMassError, match='back'):
-        model.advance_to(4.0)
+        Plant(VEHICLE, payload_kg=-1.0)
+    with pytest.raises(PayloadMassError, match='payload_kg'):
+        Plant(VEHICLE, payload_kg=float('nan'))
+
+
+def test_too_many_flow_points_rejected():
+    with pytest.raises(FlowProfileError, match='more than'):
+        FlowProfile(0.0, [(float(k), 0.1) for k in range(1000)])

@@ -35,8 +35,9 @@ from mass_estimator import kernel as estimator_kernel
 from quad_common import rotations
 from quad_common.kernel_math import euler_to_quaternion, quaternion_to_euler
 
-from quad_sim.batch import plant_kernel
+from quad_sim import plant_kernel
 from quad_sim.engine import OfflineRun, Trajectory
+from quad_sim.plant import batch_records
 
 #: Columns of a recorded row (:attr:`BatchTrajectory.rows`).
 ROW_POSITION = slice(0, 3)
@@ -52,6 +53,8 @@ ROW_WIDTH = 25
 # The first columns, as numba takes them (a slice object is not a compile-time constant).
 _WRENCH, _REFERENCE, _DISTURBANCE_ESTIMATE = (ROW_WRENCH.start, ROW_REFERENCE.start,
                                                ROW_DISTURBANCE_ESTIMATE.start)
+_POSITION, _VELOCITY, _QUATERNION, _BODY_RATES = (ROW_POSITION.start, ROW_VELOCITY.start,
+                                                  ROW_QUATERNION.start, ROW_BODY_RATES.start)
 
 
 class BatchTrajectory(NamedTuple):
@@ -166,8 +169,8 @@ class BatchRun:
 
 def _pack(run: OfflineRun) -> tuple:
     """One vehicle's arrays, in the order of :func:`_fly`'s arguments."""
-    events = plant_kernel.pack_events(run.core)
-    plant = plant_kernel.pack_plant(run.core)
+    events = run.core.pending_events()
+    plant = run.core.plant
     attitude = attitude_kernel.pack_attitude(run.stages.attitude)
     position = position_kernel.pack_position(run.stages.position)
     if run.stages.estimator is None:
@@ -195,16 +198,23 @@ def _stack(packs) -> list:
     rows themselves hold.
     """
     plants, events, attitudes, positions, estimators = zip(*packs)
-    never = np.iinfo(np.int64).max
-    arrays = [_padded([p[k] for p in plants], 0) for k in range(3)]
-    arrays += [_padded([e[0] for e in events], never), _padded([e[1] for e in events], 0),
-               _padded([e[2] for e in events], 0.0)]
+    arrays = [batch_records(plants), _padded_events(events)]
     arrays += [attitude_kernel.stack_rows([a[0] for a in attitudes]),
                attitude_kernel.stack_rows([a[1] for a in attitudes])]
     arrays += list(position_kernel.stack_positions(positions))
     arrays += [np.stack([e[0] for e in estimators]), np.stack([e[1] for e in estimators]),
                np.array([e[2] for e in estimators])]
     return arrays
+
+
+def _padded_events(events) -> np.ndarray:
+    """(N, most events) plant_kernel.EVENT, each vehicle's padded with events never due."""
+    out = plant_kernel.new_records(plant_kernel.EVENT,
+                                   (len(events), max([len(e) for e in events] + [1])))
+    out['stamp_ns'] = np.iinfo(np.int64).max
+    for i, e in enumerate(events):
+        out[i, :len(e)] = e
+    return out
 
 
 @numba.njit(cache=True)
@@ -220,11 +230,15 @@ def _decoded_attitude_setpoint(roll_rad, pitch_rad, yaw_rad):
 
 
 @numba.njit(cache=True)
-def _record(row, plant_params, plant_state, plant_istate, mass_estimate, wrench, reference,
-            d_hat):
-    for c in range(ROW_MASS):
-        row[c] = plant_state[c]
-    row[ROW_MASS] = plant_kernel.true_mass(plant_params, plant_state, plant_istate)
+def _record(row, plants, i, mass_estimate, wrench, reference, d_hat):
+    s = plants[i].state
+    for c in range(3):
+        row[_POSITION + c] = s.position[c]
+        row[_VELOCITY + c] = s.velocity[c]
+        row[_BODY_RATES + c] = s.body_rates[c]
+    for c in range(4):
+        row[_QUATERNION + c] = s.quaternion[c]
+    row[ROW_MASS] = s.mass_kg
     row[ROW_MASS_ESTIMATE] = mass_estimate
     for c in range(4):
         row[_WRENCH + c] = wrench[c]
@@ -234,7 +248,7 @@ def _record(row, plant_params, plant_state, plant_istate, mass_estimate, wrench,
 
 
 @numba.njit(cache=True)
-def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
+def _fly(plants, events,
          attitude_params, attitude_state, position_params, position_state, setpoint_ns,
          setpoint_values, trajectory_points, estimator_params, estimator_state,
          has_estimator, rows, last_tick, tick_ns, position_every, estimator_every,
@@ -249,9 +263,8 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
     wrench = np.empty(4)
     reference = np.empty(3)
     d_hat = np.empty(3)
-    for i in range(plant_params.shape[0]):
-        pp, ps, pi = plant_params[i], plant_state[i], plant_istate[i]
-        es, ek, ev = ev_stamp[i], ev_kind[i], ev_values[i]
+    for i in range(plants.shape[0]):
+        vehicle_events, cursor = events[i], 0
         ap, ast = attitude_params[i], attitude_state[i]
         qp, qs, qn, qv, qt = (position_params[i], position_state[i], setpoint_ns[i],
                               setpoint_values[i], trajectory_points[i])
@@ -265,10 +278,12 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
         has_terms, terms_stamp, z8, bracket = False, 0, 0.0, 0.0
         for tick in range(last_tick + 1):
             stamp_ns = tick * tick_ns
-            plant_kernel.begin_tick(pp, ps, pi, es, ek, ev, stamp_ns)
-            plant_kernel.odometry(ps, odom)
+            cursor = plant_kernel.apply_due_events(plants, i, vehicle_events, cursor, stamp_ns)
+            if plant_kernel.odometry(plants, i, odom) != plant_kernel.STATUS_OK:
+                rows[i, tick if record else 0:] = np.nan     # the plant diverged
+                break
             if tick == last_tick:
-                _record(rows[i, tick if record else 0], pp, ps, pi, mass_estimate, wrench,
+                _record(rows[i, tick if record else 0], plants, i, mass_estimate, wrench,
                         reference, d_hat)
                 break
             if has_estimator[i] and tick % estimator_every == 0:
@@ -297,5 +312,8 @@ def _fly(plant_params, plant_state, plant_istate, ev_stamp, ev_kind, ev_values,
             if has_estimator[i]:
                 estimator_kernel.estimator_add_wrench(ep, est, stamp_ns, wrench[0], odom)
             if record:
-                _record(rows[i, tick], pp, ps, pi, mass_estimate, wrench, reference, d_hat)
-            plant_kernel.end_tick(pp, ps, pi, wrench[0], wrench[1], wrench[2], wrench[3])
+                _record(rows[i, tick], plants, i, mass_estimate, wrench, reference, d_hat)
+            if plant_kernel.end_tick(plants, i, wrench[0], wrench[1], wrench[2],
+                                     wrench[3]) < 0:
+                rows[i, tick + 1 if record else 0:] = np.nan  # diverged or a NaN wrench
+                break

@@ -9,7 +9,7 @@ airborne at hover, 1000 m up, stepped on the schedule; the collective
 thrust ``m g / (cos(phi) cos(theta))`` of the measured attitude; the
 experiment's constant body moment added to the torque command. The
 stage runs in :mod:`fo_attitude_controller.kernel` and the plant in
-:mod:`quad_sim.batch.plant_kernel`, float for float the Python objects, so
+:mod:`quad_sim.plant_kernel`, float for float the Python objects, so
 the trajectories are the scalar reference's; only the ITAE sum's order
 differs (a running trapezoid here, ``numpy.trapezoid`` there: ~1e-16).
 """
@@ -29,8 +29,8 @@ from fo_attitude_controller.fractional import FractionalOperator
 from fo_attitude_controller.stage import AttitudeStage
 from quad_common.kernel_math import quaternion_to_euler
 
-from quad_sim.batch import plant_kernel
-from quad_sim.plant import Plant
+from quad_sim import plant_kernel
+from quad_sim.plant import Plant, batch_records
 
 class LoopSpec(NamedTuple):
     """What an :class:`~fo_attitude_controller.cascade.AxisLoop` is made of.
@@ -126,7 +126,7 @@ def hover_plant(objective, experiment) -> Plant:
     state = probe.state_vector
     state[13:17] = objective.hover_rotor_speed_rad_s
     return Plant(vehicle, physics_dt_s=objective.physics_dt_s, payload_kg=payload_kg,
-                 state=state)
+                 state=state, substeps=objective.substeps)
 
 
 def simulate(objective, specs: list[LoopSpecs]) -> np.ndarray:
@@ -137,11 +137,7 @@ def simulate(objective, specs: list[LoopSpecs]) -> np.ndarray:
                                                             timeout_s)) for s in specs]
     attitude_params = attitude_kernel.stack_rows([p for p, _ in stages])
     attitude_state = attitude_kernel.stack_rows([s for _, s in stages])
-    plants = [plant_kernel.pack_bare_plant(hover_plant(objective, e), objective.substeps)
-              for e in objective.experiments]
-    plant_params = np.stack([p[0] for p in plants])
-    plant_state = np.stack([p[1] for p in plants])
-    plant_istate = np.stack([p[2] for p in plants])
+    plants = batch_records([hover_plant(objective, e) for e in objective.experiments])
     experiments = objective.experiments
     setpoints = np.array([e.setpoint_rad for e in experiments], dtype=float)
     moments = np.array([e.moment_n_m for e in experiments], dtype=float)
@@ -149,7 +145,7 @@ def simulate(objective, specs: list[LoopSpecs]) -> np.ndarray:
     dt = objective.control_dt_s
     k_within = first_tick_at(objective.experiment.moment_within_s, dt)
     terms = np.zeros((len(specs), len(experiments), TERMS))
-    _fly(attitude_params, attitude_state, plant_params, plant_state, plant_istate, setpoints,
+    _fly(attitude_params, attitude_state, plants, setpoints,
          moments, is_moment, objective.n_ticks, dt, int(round(dt * 1e9)),
          objective.mass_kg * objective.gravity_m_s2, objective.penalties.max_angle_error_rad,
          objective.penalties.max_rate_rad_s, objective.experiment.moment_band_rad, k_within,
@@ -158,8 +154,7 @@ def simulate(objective, specs: list[LoopSpecs]) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _fly(attitude_params, attitude_state, plant_params, plant_state, plant_istate, setpoints,
-         moments, is_moment, n_ticks, dt, step_ns, weight_n, e_max, r_max, band, k_within,
+def _fly(attitude_params, attitude_state, plants, setpoints, moments, is_moment, n_ticks, dt, step_ns, weight_n, e_max, r_max, band, k_within,
          terms):
     """Every (candidate, experiment) flight of :func:`simulate`; ``terms`` is filled."""
     odom = np.zeros(13)
@@ -170,7 +165,7 @@ def _fly(attitude_params, attitude_state, plant_params, plant_state, plant_istat
         ap = attitude_params[c]
         for j in range(setpoints.shape[0]):
             ast = attitude_state[c].copy()
-            pp, ps, pi = plant_params[j], plant_state[j].copy(), plant_istate[j].copy()
+            plant = plants[j:j + 1].copy()
             sp_roll, sp_pitch, sp_yaw = setpoints[j, 0], setpoints[j, 1], setpoints[j, 2]
             out = terms[c, j]
             itae = w_prev = last_good = rotor_sat = torque_sat = excess = variation = 0.0
@@ -178,11 +173,10 @@ def _fly(attitude_params, attitude_state, plant_params, plant_state, plant_istat
             diverged = False
             for k in range(n_ticks + 1):
                 t = k * dt
-                # The raw quaternion and rates (a sum is non-finite if any term is).
-                if not math.isfinite(ps[6] + ps[7] + ps[8] + ps[9] + ps[10] + ps[11] + ps[12]):
+                # A non-finite quaternion; non-finite rates fail the limits below.
+                if plant_kernel.odometry(plant, 0, odom) != plant_kernel.STATUS_OK:
                     diverged = True
                     break
-                plant_kernel.odometry(ps, odom)
                 roll, pitch, yaw = quaternion_to_euler(odom[3], odom[4], odom[5], odom[6])
                 e1 = wrap_angle(sp_roll - roll)
                 e2 = wrap_angle(sp_pitch - pitch)
@@ -216,9 +210,14 @@ def _fly(attitude_params, attitude_state, plant_params, plant_state, plant_istat
                            + attitude_kernel.LS_EXCESS] != 0.0:
                         torque_sat += dt
                         break
-                if plant_kernel.end_tick(pp, ps, pi, wrench[0], wrench[1] + moments[j, 0],
-                                         wrench[2] + moments[j, 1], wrench[3] + moments[j, 2]):
+                status = plant_kernel.end_tick(plant, 0, wrench[0], wrench[1] + moments[j, 0],
+                                               wrench[2] + moments[j, 1],
+                                               wrench[3] + moments[j, 2])
+                if status == plant_kernel.STATUS_SATURATED:
                     rotor_sat += dt
+                elif status < 0:            # a non-finite wrench or state
+                    diverged = True
+                    break
             out[T_ITAE] = itae
             out[T_DIVERGED] = 1.0 if diverged else 0.0
             out[T_LAST_GOOD_S] = last_good

@@ -1,0 +1,748 @@
+"""The plant's per-tick math, compiled: the one implementation everything flies.
+
+:class:`quad_sim.plant.Plant` (so :class:`~quad_sim.simulator.SimulatorCore`,
+the simulator node and :class:`~quad_sim.engine.OfflineRun`), the batch engine
+and the tuner all step a plant through these functions. A plant is one row
+of a structured array of dtype :data:`PLANT` (a single plant holds a length-1
+array); every function takes the array and the row index ``i``, so the same
+code serves one vehicle called from Python and a batch looped over in
+compiled code. Nothing here raises: a function that meets a non-finite value
+returns a nonzero status (the ``STATUS_*`` constants).
+
+What is integrated (paper Eq. 1-10, the full nonlinear model; see
+:mod:`quad_sim.dynamics` for the frames and conventions):
+
+* translation, world ENU, Eq. (2)-(3): ``m v_dot = R e3 U1 - Kd v + F_ext - m g e3``;
+* rotation, base_link FLU, Eq. (5), (8):
+  ``I w_dot = M - w x (I w) + I_r (-q, p, 0)(-O1 + O2 - O3 + O4)``;
+* attitude quaternion body->world ``q_dot = 1/2 q (x) (0, w)``, renormalised
+  after each step;
+* rotor speeds: first-order lag ``O_dot = (O_cmd - O) / tau`` (``lagged``),
+  or ideal motors (the rotor speeds are the command);
+* the mixer of Eq. (9) (inverse and per-rotor clip of the squared speeds to
+  the rotor-speed limits), see :mod:`quad_sim.mixer`;
+* classic RK4 with the mass evaluated at t, t + dt/2 and t + dt, so that a
+  flowing payload is integrated to 4th order;
+* the payload: airdrops at once, and the exact integral of a piecewise-linear
+  release rate (never below the airframe mass; the empty time in closed form);
+* ground contact as an exact constraint (rest, lift-off when
+  ``R33 U1 + F_ext,z > m g``, touch-down located inside the substep by an
+  Illinois search, inelastic and sticky, levelled with the yaw kept).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import config, njit
+
+from quad_common.kernel_math import rotate_world_to_body
+
+#: Most points of a flow profile the plant takes.
+FLOW_CAPACITY = 64
+#: Contact transitions one ``advance`` call logs before it returns early.
+CONTACT_CAPACITY = 16
+# Contact transitions one substep can make: (lift off, touch down) x 3 passes.
+_CONTACTS_PER_SUBSTEP = 6
+
+#: A flow profile: exact cumulative release of a piecewise-linear rate.
+FLOW = np.dtype([
+    ('points', 'i8'),                          # 0: no flow
+    ('start_s', 'f8'),                         # absolute time the point times count from
+    ('times_s', 'f8', (FLOW_CAPACITY,)),       # from start_s, strictly increasing
+    ('rates_kg_s', 'f8', (FLOW_CAPACITY,)),
+    ('slopes_kg_s2', 'f8', (FLOW_CAPACITY,)),  # rate slope after each point (last: 0)
+    ('cumulative_kg', 'f8', (FLOW_CAPACITY,)),  # released from the start to each point
+])
+
+#: Vehicle and schedule constants of one plant.
+PLANT_PARAMS = np.dtype([
+    ('dt_s', 'f8'),                    # RK4 substep, s
+    ('substeps', 'i8'),                # substeps per end_tick
+    ('b', 'f8'),                       # thrust coefficient, N s^2, Eq. (6)
+    ('lb', 'f8'),                      # arm length times b, N m s^2
+    ('d', 'f8'),                       # drag torque coefficient, N m s^2
+    ('speed_sq_min', 'f8'),            # rotor speed limits squared, rad^2/s^2
+    ('speed_sq_max', 'f8'),
+    ('rotor_inertia', 'f8'),           # I_r, kg m^2, Eq. (8)
+    ('inv_inertia', 'f8', (3,)),       # 1 / (Ix, Iy, Iz), 1/(kg m^2)
+    ('gyro', 'f8', (3,)),              # (Iz - Iy, Ix - Iz, Iy - Ix) of w x (I w), kg m^2
+    ('linear_drag', 'f8', (3,)),       # K_dx, K_dy, K_dz, N s/m
+    ('gravity', 'f8'),                 # m/s^2
+    ('airframe_mass_kg', 'f8'),
+    ('lagged', 'b1'),                  # first-order rotor lag (else ideal motors)
+    ('inv_tau', 'f8'),                 # 1 / motor time constant, 1/s
+    ('log_contacts', 'b1'),            # keep the contact log (a single plant's reports)
+])
+
+#: The evolving state of one plant and its held inputs.
+PLANT_STATE = np.dtype([
+    ('position', 'f8', (3,)),          # world ENU, m
+    ('velocity', 'f8', (3,)),          # world ENU, m/s
+    ('quaternion', 'f8', (4,)),        # body->world (x, y, z, w)
+    ('body_rates', 'f8', (3,)),        # p, q, r, base_link FLU, rad/s
+    ('rotor_speeds', 'f8', (4,)),      # Omega_1..4, rad/s
+    ('command', 'f8', (4,)),           # held rotor speed command (clipped), rad/s
+    ('wrench', 'f8', (4,)),            # held requested wrench U1 N, U2..U4 N m
+    ('speed_sq_requested', 'f8', (4,)),  # inverse mixer before the clip, rad^2/s^2
+    ('achieved_wrench', 'f8', (4,)),   # Eq. (9) of the clipped command
+    ('saturated', 'b1'),               # a rotor was clipped
+    ('force', 'f8', (3,)),             # held disturbance force, world ENU, N
+    ('steps', 'i8'),                   # substeps integrated (time = steps * dt_s)
+    ('on_ground', 'b1'),
+    ('mass_kg', 'f8'),                 # total mass now
+    ('payload_kg', 'f8'),              # payload now
+    ('ref_time_s', 'f8'),              # the last payload event's time,
+    ('ref_payload_kg', 'f8'),          # the payload then,
+    ('ref_cumulative_kg', 'f8'),       # and the flow's cumulative release then
+    ('empty_time_s', 'f8'),            # when the payload reached 0 (NaN: not yet)
+    ('contacts', 'i8'),                # entries in the contact log
+    ('contact_time_s', 'f8', (CONTACT_CAPACITY,)),
+    ('contact_kind', 'i8', (CONTACT_CAPACITY,)),      # LIFTOFF or TOUCHDOWN
+    ('contact_velocity', 'f8', (CONTACT_CAPACITY, 3)),  # world velocity before, m/s
+])
+
+#: One plant: parameters, state, active flow profile.
+PLANT = np.dtype([('params', PLANT_PARAMS), ('state', PLANT_STATE), ('flow', FLOW)])
+
+#: A payload or force event (kind DROP, FLOW, FORCE); ``stamp_ns`` for a batch.
+EVENT = np.dtype([('stamp_ns', 'i8'), ('kind', 'i8'), ('mass_kg', 'f8'),
+                  ('force_n', 'f8', (3,)), ('flow', FLOW)])
+
+DROP, FLOW_CHANGE, FORCE = 0, 1, 2
+LIFTOFF, TOUCHDOWN = 0, 1
+
+STATUS_OK = 0
+STATUS_SATURATED = 1          # end_tick / hold_command: a rotor was clipped
+STATUS_LOG_FULL = 2           # advance: returned early, the contact log is full
+STATUS_BAD_COMMAND = -1       # a non-finite wrench (nothing changed)
+STATUS_DIVERGED = -2          # the state is no longer finite
+STATUS_BAD_MASS = -3          # a drop mass is negative or not finite
+STATUS_EXCEEDS_PAYLOAD = -4   # a drop is more than the payload left
+STATUS_BAD_FORCE = -5         # a disturbance force is not finite
+STATUS_BAD_QUATERNION = -6    # odometry: the quaternion is not a finite unit quaternion
+
+#: Round-off allowance when a drop equals the remaining payload, kg.
+DROP_TOLERANCE_KG = 1e-9
+#: Largest deviation of the odometry quaternion's norm from 1 (unit_quaternion's).
+UNIT_NORM_TOLERANCE = 1e-3
+
+
+def records(array: np.ndarray) -> np.ndarray:
+    """``array`` (of one of the dtypes above) as the kernels take it.
+
+    With ``NUMBA_DISABLE_JIT=1`` the kernels run as Python, where a row's
+    fields are attributes only of a :class:`numpy.recarray`; compiled, a plain
+    array (numba types a recarray argument several times slower).
+    """
+    return array.view(np.recarray) if config.DISABLE_JIT else array
+
+
+def new_records(dtype: np.dtype, shape=1) -> np.ndarray:
+    """Zeroed records of ``dtype`` (:func:`records`)."""
+    return records(np.zeros(shape, dtype))
+
+
+def new_plants(n: int = 1) -> np.ndarray:
+    """``n`` zeroed plant rows (no payload event yet, not empty)."""
+    plants = new_records(PLANT, n)
+    plants['state']['empty_time_s'] = np.nan
+    return plants
+
+
+# ----------------------------------------------------------------------------
+# Mixer, Eq. (9)
+# ----------------------------------------------------------------------------
+
+@njit(cache=True)
+def forward_mix(b, lb, d, s1, s2, s3, s4):
+    """Eq. (9): squared rotor speeds rad^2/s^2 -> (U1 N, U2, U3, U4 N m)."""
+    return b * (s1 + s2 + s3 + s4), lb * (s4 - s2), lb * (s3 - s1), d * (-s1 + s2 - s3 + s4)
+
+
+@njit(cache=True)
+def inverse_mix(b, lb, d, u1, u2, u3, u4):
+    """Inverse of Eq. (9), unclipped: wrench -> squared rotor speeds, rad^2/s^2.
+
+    Closed form: with T = U1/b, Y = U4/d the pairs (1, 3) and (2, 4) share
+    (T - Y)/2 and (T + Y)/2; U3, U2 split each pair.
+    """
+    t, y = u1 / b, u4 / d
+    ro, pi = u2 / lb, u3 / lb
+    a, c = 0.25 * (t - y), 0.25 * (t + y)
+    return a - 0.5 * pi, c - 0.5 * ro, a + 0.5 * pi, c + 0.5 * ro
+
+
+@njit(cache=True)
+def clip_speed_sq(s, lo, hi):
+    """A squared rotor speed clipped to [lo, hi] (the limits squared)."""
+    return lo if s < lo else hi if s > hi else s
+
+
+@njit(cache=True)
+def hold_command(plants, i, u1, u2, u3, u4):
+    """Hold a wrench (U1 N, U2..U4 N m) from now on: inverse mixer, per-rotor clip.
+
+    Ideal motors take the command at once. Returns STATUS_SATURATED if a rotor
+    was clipped, STATUS_OK, or STATUS_BAD_COMMAND (non-finite; nothing held).
+    """
+    if not (math.isfinite(u1) and math.isfinite(u2) and math.isfinite(u3)
+            and math.isfinite(u4)):
+        return STATUS_BAD_COMMAND
+    p = plants[i].params
+    s = plants[i].state
+    s1, s2, s3, s4 = inverse_mix(p.b, p.lb, p.d, u1, u2, u3, u4)
+    lo, hi = p.speed_sq_min, p.speed_sq_max
+    c1, c2 = clip_speed_sq(s1, lo, hi), clip_speed_sq(s2, lo, hi)
+    c3, c4 = clip_speed_sq(s3, lo, hi), clip_speed_sq(s4, lo, hi)
+    s.wrench[0], s.wrench[1], s.wrench[2], s.wrench[3] = u1, u2, u3, u4
+    s.speed_sq_requested[0], s.speed_sq_requested[1] = s1, s2
+    s.speed_sq_requested[2], s.speed_sq_requested[3] = s3, s4
+    a1, a2, a3, a4 = forward_mix(p.b, p.lb, p.d, c1, c2, c3, c4)
+    s.achieved_wrench[0], s.achieved_wrench[1] = a1, a2
+    s.achieved_wrench[2], s.achieved_wrench[3] = a3, a4
+    s.command[0], s.command[1] = math.sqrt(c1), math.sqrt(c2)
+    s.command[2], s.command[3] = math.sqrt(c3), math.sqrt(c4)
+    s.saturated = c1 != s1 or c2 != s2 or c3 != s3 or c4 != s4
+    if not p.lagged:
+        for k in range(4):
+            s.rotor_speeds[k] = s.command[k]
+    return STATUS_SATURATED if s.saturated else STATUS_OK
+
+
+# ----------------------------------------------------------------------------
+# Right-hand side and RK4
+# ----------------------------------------------------------------------------
+
+@njit(cache=True)
+def _rates(p, vx, vy, vz, qx, qy, qz, qw, wp, wq, wr, o1, o2, o3, o4, c1, c2, c3, c4, inv_m,
+           fx, fy, fz):
+    """The derivatives of velocity (3), quaternion (4), body rates (3) and rotor
+    speeds (4) at one state: Eq. (2)-(3), (5), (8), (9) and the rotor lag.
+
+    o1..o4: rotor speeds, c1..c4: their command, rad/s.
+    """
+    s1, s2, s3, s4 = o1 * o1, o2 * o2, o3 * o3, o4 * o4
+    u1, u2, u3, u4 = forward_mix(p.b, p.lb, p.d, s1, s2, s3, s4)
+    w_sum = -o1 + o2 - o3 + o4                      # Eq. (8)
+    # Third column of R (body->world): Eq. (3)'s factors of U1.
+    r13 = 2.0 * (qx * qz + qw * qy)
+    r23 = 2.0 * (qy * qz - qw * qx)
+    r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    kd, ir, inv_i, gyro = p.linear_drag, p.rotor_inertia, p.inv_inertia, p.gyro
+    if p.lagged:
+        inv_tau = p.inv_tau
+        d1, d2, d3, d4 = (c1 - o1) * inv_tau, (c2 - o2) * inv_tau, (c3 - o3) * inv_tau, \
+            (c4 - o4) * inv_tau
+    else:
+        d1 = d2 = d3 = d4 = 0.0     # ideal motors: the rotor speeds are the command
+    return ((r13 * u1 - kd[0] * vx + fx) * inv_m,
+            (r23 * u1 - kd[1] * vy + fy) * inv_m,
+            (r33 * u1 - kd[2] * vz + fz) * inv_m - p.gravity,
+            0.5 * (qw * wp + qy * wr - qz * wq),
+            0.5 * (qw * wq + qz * wp - qx * wr),
+            0.5 * (qw * wr + qx * wq - qy * wp),
+            -0.5 * (qx * wp + qy * wq + qz * wr),
+            (u2 - gyro[0] * wq * wr - ir * wq * w_sum) * inv_i[0],
+            (u3 - gyro[1] * wp * wr + ir * wp * w_sum) * inv_i[1],
+            (u4 - gyro[2] * wp * wq) * inv_i[2],
+            d1, d2, d3, d4)
+
+
+@njit(cache=True)
+def _rk4(p, s, m0, m_half, m1, dt_s):
+    """One classic RK4 step of length dt_s from the state s, mass m0 at its start,
+    m_half in its middle, m1 at its end; the new 17 values (position 3, velocity 3,
+    renormalised quaternion 4, body rates 3, rotor speeds 4)."""
+    c1, c2, c3, c4 = s.command[0], s.command[1], s.command[2], s.command[3]
+    fx, fy, fz = s.force[0], s.force[1], s.force[2]
+    px, py, pz = s.position[0], s.position[1], s.position[2]
+    vx, vy, vz = s.velocity[0], s.velocity[1], s.velocity[2]
+    qx, qy, qz, qw = s.quaternion[0], s.quaternion[1], s.quaternion[2], s.quaternion[3]
+    wp, wq, wr = s.body_rates[0], s.body_rates[1], s.body_rates[2]
+    o1, o2, o3, o4 = s.rotor_speeds[0], s.rotor_speeds[1], s.rotor_speeds[2], s.rotor_speeds[3]
+    h2 = 0.5 * dt_s
+    # k<stage>: a<axis> accelerations, e<component> quaternion rates, g<axis> angular
+    # accelerations, r<rotor> rotor accelerations.
+    a1x, a1y, a1z, e1x, e1y, e1z, e1w, g1p, g1q, g1r, r11, r12, r13, r14 = _rates(
+        p, vx, vy, vz, qx, qy, qz, qw, wp, wq, wr, o1, o2, o3, o4, c1, c2, c3, c4,
+        1.0 / m0, fx, fy, fz)
+    inv_m = 1.0 / m_half
+    v2x, v2y, v2z = vx + h2 * a1x, vy + h2 * a1y, vz + h2 * a1z
+    a2x, a2y, a2z, e2x, e2y, e2z, e2w, g2p, g2q, g2r, r21, r22, r23, r24 = _rates(
+        p, v2x, v2y, v2z, qx + h2 * e1x, qy + h2 * e1y, qz + h2 * e1z, qw + h2 * e1w,
+        wp + h2 * g1p, wq + h2 * g1q, wr + h2 * g1r,
+        o1 + h2 * r11, o2 + h2 * r12, o3 + h2 * r13, o4 + h2 * r14, c1, c2, c3, c4,
+        inv_m, fx, fy, fz)
+    v3x, v3y, v3z = vx + h2 * a2x, vy + h2 * a2y, vz + h2 * a2z
+    a3x, a3y, a3z, e3x, e3y, e3z, e3w, g3p, g3q, g3r, r31, r32, r33, r34 = _rates(
+        p, v3x, v3y, v3z, qx + h2 * e2x, qy + h2 * e2y, qz + h2 * e2z, qw + h2 * e2w,
+        wp + h2 * g2p, wq + h2 * g2q, wr + h2 * g2r,
+        o1 + h2 * r21, o2 + h2 * r22, o3 + h2 * r23, o4 + h2 * r24, c1, c2, c3, c4,
+        inv_m, fx, fy, fz)
+    v4x, v4y, v4z = vx + dt_s * a3x, vy + dt_s * a3y, vz + dt_s * a3z
+    a4x, a4y, a4z, e4x, e4y, e4z, e4w, g4p, g4q, g4r, r41, r42, r43, r44 = _rates(
+        p, v4x, v4y, v4z, qx + dt_s * e3x, qy + dt_s * e3y, qz + dt_s * e3z, qw + dt_s * e3w,
+        wp + dt_s * g3p, wq + dt_s * g3q, wr + dt_s * g3r,
+        o1 + dt_s * r31, o2 + dt_s * r32, o3 + dt_s * r33, o4 + dt_s * r34, c1, c2, c3, c4,
+        1.0 / m1, fx, fy, fz)
+    h6 = dt_s / 6.0
+    nqx = qx + h6 * (e1x + 2.0 * (e2x + e3x) + e4x)
+    nqy = qy + h6 * (e1y + 2.0 * (e2y + e3y) + e4y)
+    nqz = qz + h6 * (e1z + 2.0 * (e2z + e3z) + e4z)
+    nqw = qw + h6 * (e1w + 2.0 * (e2w + e3w) + e4w)
+    n = 1.0 / math.sqrt(nqx * nqx + nqy * nqy + nqz * nqz + nqw * nqw)
+    return (px + h6 * (vx + 2.0 * (v2x + v3x) + v4x),
+            py + h6 * (vy + 2.0 * (v2y + v3y) + v4y),
+            pz + h6 * (vz + 2.0 * (v2z + v3z) + v4z),
+            vx + h6 * (a1x + 2.0 * (a2x + a3x) + a4x),
+            vy + h6 * (a1y + 2.0 * (a2y + a3y) + a4y),
+            vz + h6 * (a1z + 2.0 * (a2z + a3z) + a4z),
+            nqx * n, nqy * n, nqz * n, nqw * n,
+            wp + h6 * (g1p + 2.0 * (g2p + g3p) + g4p),
+            wq + h6 * (g1q + 2.0 * (g2q + g3q) + g4q),
+            wr + h6 * (g1r + 2.0 * (g2r + g3r) + g4r),
+            o1 + h6 * (r11 + 2.0 * (r21 + r31) + r41),
+            o2 + h6 * (r12 + 2.0 * (r22 + r32) + r42),
+            o3 + h6 * (r13 + 2.0 * (r23 + r33) + r43),
+            o4 + h6 * (r14 + 2.0 * (r24 + r34) + r44))
+
+
+@njit(cache=True)
+def _store(s, x):
+    """Write the 17 values of _rk4 into the state."""
+    for k in range(3):
+        s.position[k] = x[k]
+        s.velocity[k] = x[3 + k]
+        s.body_rates[k] = x[10 + k]
+    for k in range(4):
+        s.quaternion[k] = x[6 + k]
+        s.rotor_speeds[k] = x[13 + k]
+
+
+@njit(cache=True)
+def derivative(plants, i, out):
+    """dx/dt of the current state into ``out`` (17: the layout of _rk4's result).
+
+    With the held command and force and the mass now; all zeros while resting
+    on the ground (unless the lift-off condition already holds).
+    """
+    s = plants[i].state
+    if s.on_ground and not _lift_off_holds(plants[i].params, s, s.mass_kg):
+        out[:] = 0.0
+        return STATUS_OK
+    r = _rates(plants[i].params, s.velocity[0], s.velocity[1], s.velocity[2],
+               s.quaternion[0], s.quaternion[1], s.quaternion[2], s.quaternion[3],
+               s.body_rates[0], s.body_rates[1], s.body_rates[2],
+               s.rotor_speeds[0], s.rotor_speeds[1], s.rotor_speeds[2], s.rotor_speeds[3],
+               s.command[0], s.command[1], s.command[2], s.command[3], 1.0 / s.mass_kg,
+               s.force[0], s.force[1], s.force[2])
+    for k in range(3):
+        out[k] = s.velocity[k]
+    for k in range(14):
+        out[3 + k] = r[k]
+    return STATUS_OK
+
+
+@njit(cache=True)
+def fly_free(plants, i, n_steps):
+    """``n_steps`` RK4 substeps of ``dt_s`` with the held inputs and the mass now;
+    no ground contact, no clock (the bare integrator of :mod:`quad_sim.dynamics`)."""
+    p = plants[i].params
+    s = plants[i].state
+    m = s.mass_kg
+    for _ in range(n_steps):
+        _store(s, _rk4(p, s, m, m, m, p.dt_s))
+    return STATUS_OK if _finite(s) else STATUS_DIVERGED
+
+
+# ----------------------------------------------------------------------------
+# Payload: the exact flow integral, drops
+# ----------------------------------------------------------------------------
+
+@njit(cache=True)
+def _cumulative_kg(f, time_s):
+    """Mass the profile ``f`` released from its beginning up to ``time_s``, kg (exact)."""
+    tau = time_s - f.start_s
+    times = f.times_s
+    if tau <= times[0]:
+        return 0.0
+    k = 0                       # the segment holding tau: times increase strictly
+    while k + 1 < f.points and times[k + 1] <= tau:
+        k += 1
+    x = tau - times[k]
+    return f.cumulative_kg[k] + x * (f.rates_kg_s[k] + 0.5 * f.slopes_kg_s2[k] * x)
+
+
+@njit(cache=True)
+def _time_of_cumulative_s(f, mass_kg):
+    """Earliest absolute time the profile ``f`` has released ``mass_kg`` (inf: never).
+
+    Closed form: the root of a quadratic in the segment where it is reached.
+    """
+    n = f.points
+    if mass_kg <= 0:
+        return f.start_s + f.times_s[0]
+    k = 0                        # first point whose cumulative release reaches the mass
+    while k < n and f.cumulative_kg[k] < mass_kg:
+        k += 1
+    seg = k - 1
+    if k >= n:
+        seg = n - 1
+        if f.rates_kg_s[seg] <= 0:
+            return math.inf
+        return f.start_s + f.times_s[seg] + (mass_kg - f.cumulative_kg[seg]) / f.rates_kg_s[seg]
+    rem = mass_kg - f.cumulative_kg[seg]
+    r, sl = f.rates_kg_s[seg], f.slopes_kg_s2[seg]
+    # 0.5 s x^2 + r x = rem in the stable form (no cancellation).
+    disc = max(r * r + 2.0 * sl * rem, 0.0)
+    x = 2.0 * rem / (r + math.sqrt(disc))
+    x = min(x, f.times_s[seg + 1] - f.times_s[seg])
+    return f.start_s + f.times_s[seg] + x
+
+
+@njit(cache=True)
+def flow_cumulative_kg(flows, j, time_s):
+    """:func:`_cumulative_kg` of ``flows[j]`` (an array of :data:`FLOW`), kg."""
+    return _cumulative_kg(flows[j], time_s)
+
+
+@njit(cache=True)
+def flow_time_of_cumulative_s(flows, j, mass_kg):
+    """:func:`_time_of_cumulative_s` of ``flows[j]``, s."""
+    return _time_of_cumulative_s(flows[j], mass_kg)
+
+
+@njit(cache=True)
+def _payload_at(s, f, time_s):
+    """Payload at ``time_s`` (not before the last payload event), kg."""
+    if f.points == 0:
+        return s.ref_payload_kg
+    left = s.ref_payload_kg - (_cumulative_kg(f, time_s) - s.ref_cumulative_kg)
+    return left if left > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _mass_at(p, s, f, time_s):
+    """Total mass at ``time_s``, kg."""
+    return p.airframe_mass_kg + _payload_at(s, f, time_s)
+
+
+@njit(cache=True)
+def _rebase(s, f, payload_kg, time_s):
+    """A payload event at ``time_s``: the payload from then on is ``payload_kg``
+    less what the flow releases after it."""
+    s.ref_time_s = time_s
+    s.ref_payload_kg = payload_kg
+    s.ref_cumulative_kg = 0.0 if f.points == 0 else _cumulative_kg(f, time_s)
+
+
+@njit(cache=True)
+def _update_mass(p, s, f):
+    """Payload and mass of the current time; the exact time the tank ran empty."""
+    t = s.steps * p.dt_s
+    s.payload_kg = _payload_at(s, f, t)
+    s.mass_kg = p.airframe_mass_kg + s.payload_kg
+    if s.payload_kg <= 0.0 and math.isnan(s.empty_time_s):
+        if f.points == 0:
+            s.empty_time_s = t
+        else:
+            t_empty = _time_of_cumulative_s(f, s.ref_cumulative_kg + s.ref_payload_kg)
+            s.empty_time_s = min(max(t_empty, s.ref_time_s), t)
+
+
+@njit(cache=True)
+def update_mass(plants, i):
+    """Bring the row's payload and mass to its clock (after building or editing it)."""
+    _update_mass(plants[i].params, plants[i].state, plants[i].flow)
+
+
+@njit(cache=True)
+def apply_event(plants, i, events, j):
+    """Apply ``events[j]`` (an array of :data:`EVENT`) now: a drop, a new flow
+    profile (0 points stops the flow) or a disturbance force.
+
+    Returns STATUS_OK, or why it was refused (nothing changes):
+    STATUS_BAD_MASS, STATUS_EXCEEDS_PAYLOAD, STATUS_BAD_FORCE.
+    """
+    p = plants[i].params
+    s = plants[i].state
+    f = plants[i].flow
+    e = events[j]
+    t = s.steps * p.dt_s
+    if e.kind == DROP:
+        m = e.mass_kg
+        if not math.isfinite(m) or m < 0:
+            return STATUS_BAD_MASS
+        left = s.payload_kg
+        if m > left + DROP_TOLERANCE_KG:
+            return STATUS_EXCEEDS_PAYLOAD
+        new = left - m
+        _rebase(s, f, new if new > 0.0 else 0.0, t)
+    elif e.kind == FLOW_CHANGE:
+        left = s.payload_kg
+        f.points = e.flow.points
+        f.start_s = e.flow.start_s
+        for k in range(e.flow.points):
+            f.times_s[k] = e.flow.times_s[k]
+            f.rates_kg_s[k] = e.flow.rates_kg_s[k]
+            f.slopes_kg_s2[k] = e.flow.slopes_kg_s2[k]
+            f.cumulative_kg[k] = e.flow.cumulative_kg[k]
+        _rebase(s, f, left, t)
+    else:
+        fx, fy, fz = e.force_n[0], e.force_n[1], e.force_n[2]
+        if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz)):
+            return STATUS_BAD_FORCE
+        s.force[0], s.force[1], s.force[2] = fx, fy, fz
+    _update_mass(p, s, f)
+    return STATUS_OK
+
+
+@njit(cache=True)
+def apply_due_events(plants, i, events, cursor, now_ns):
+    """Apply ``events[cursor:]`` stamped at or before ``now_ns`` (they are in the order
+    they apply); refused ones are skipped, as the simulator rejects them. The new cursor."""
+    while cursor < events.shape[0] and events[cursor].stamp_ns <= now_ns:
+        apply_event(plants, i, events, cursor)
+        cursor += 1
+    return cursor
+
+
+# ----------------------------------------------------------------------------
+# Ground contact and the substep
+# ----------------------------------------------------------------------------
+
+@njit(cache=True)
+def _finite(s):
+    total = 0.0
+    for k in range(3):
+        total += s.position[k] + s.velocity[k] + s.body_rates[k]
+    for k in range(4):
+        total += s.quaternion[k] + s.rotor_speeds[k]
+    return math.isfinite(total)
+
+
+@njit(cache=True)
+def _flight_step(p, s, f, t_s, dt_s):
+    """One RK4 flight step of dt_s from t_s with the mass of the payload model."""
+    if f.points == 0:
+        m0 = _mass_at(p, s, f, t_s)
+        return _rk4(p, s, m0, m0, m0, dt_s)
+    return _rk4(p, s, _mass_at(p, s, f, t_s), _mass_at(p, s, f, t_s + 0.5 * dt_s),
+                _mass_at(p, s, f, t_s + dt_s), dt_s)
+
+
+@njit(cache=True)
+def _lift_off_holds(p, s, mass_kg):
+    """R33 U1 + F_ext,z > m g (strictly), U1 of the rotor speeds."""
+    w1, w2, w3, w4 = s.rotor_speeds[0], s.rotor_speeds[1], s.rotor_speeds[2], s.rotor_speeds[3]
+    thrust = p.b * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)
+    qx, qy = s.quaternion[0], s.quaternion[1]
+    r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    return r33 * thrust + s.force[2] > mass_kg * p.gravity
+
+
+@njit(cache=True)
+def _rest(p, s, dt_s):
+    """Resting for dt_s: only lagged rotor speeds evolve, by the polynomial RK4 makes
+    of the linear lag (so the same values as in flight)."""
+    if not p.lagged:
+        return
+    z = dt_s * p.inv_tau
+    gain = 1.0 - z + z * z / 2.0 - math.pow(z, 3.0) / 6.0 + math.pow(z, 4.0) / 24.0
+    for k in range(4):
+        s.rotor_speeds[k] = s.command[k] + (s.rotor_speeds[k] - s.command[k]) * gain
+
+
+@njit(cache=True)
+def _locate_touchdown(p, s, f, t_s, dt_s, z_end, x_end):
+    """Step length in (0, dt_s] at which z crosses 0 and the state there
+    (Illinois search on the RK4 step length)."""
+    a, fa = 0.0, s.position[2]
+    b, fb = dt_s, z_end
+    best_c, best_x = dt_s, x_end        # both replaced by the first iteration
+    side = 0
+    for _ in range(60):
+        c = (a * fb - b * fa) / (fb - fa)
+        if not (a < c and c < b):
+            c = 0.5 * (a + b)
+        xc = _flight_step(p, s, f, t_s, c)
+        fc = xc[2]
+        best_c, best_x = c, xc
+        if fc == 0.0 or (b - a) <= 1e-13 * dt_s or abs(fc) < 1e-14:
+            break
+        if fc > 0.0:
+            a, fa = c, fc
+            if side == 1:
+                fb *= 0.5
+            side = 1
+        else:
+            b, fb = c, fc
+            if side == -1:
+                fa *= 0.5
+            side = -1
+    return best_c, best_x
+
+
+@njit(cache=True)
+def _log_contact(p, s, time_s, kind, vx, vy, vz):
+    if not p.log_contacts:
+        return
+    k = s.contacts
+    s.contact_time_s[k] = time_s
+    s.contact_kind[k] = kind
+    s.contact_velocity[k, 0], s.contact_velocity[k, 1], s.contact_velocity[k, 2] = vx, vy, vz
+    s.contacts = k + 1
+
+
+@njit(cache=True)
+def _touch_down(s):
+    """Perfectly inelastic, sticky contact: z = 0, at rest, level on the gear, yaw kept."""
+    qx, qy, qz, qw = s.quaternion[0], s.quaternion[1], s.quaternion[2], s.quaternion[3]
+    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    s.position[2] = 0.0
+    for k in range(3):
+        s.velocity[k] = 0.0
+        s.body_rates[k] = 0.0
+    s.quaternion[0] = 0.0
+    s.quaternion[1] = 0.0
+    s.quaternion[2] = math.sin(0.5 * yaw)
+    s.quaternion[3] = math.cos(0.5 * yaw)
+    s.on_ground = True
+
+
+@njit(cache=True)
+def _substep(p, s, f):
+    """One physics substep: rest, fly, touch down, lift off."""
+    dt = p.dt_s
+    t = s.steps * dt
+    t_end = t + dt
+    remaining = dt
+    # At most: (rest | fly) -> touch down -> (rest | lift off and fly).
+    for _ in range(3):
+        if s.on_ground:
+            if _lift_off_holds(p, s, _mass_at(p, s, f, t)):
+                s.on_ground = False
+                _log_contact(p, s, t, LIFTOFF, 0.0, 0.0, 0.0)
+            else:
+                _rest(p, s, remaining)
+                return
+        xn = _flight_step(p, s, f, t, remaining)
+        if xn[2] >= 0.0:
+            _store(s, xn)
+            return
+        tau = 0.0                        # touches down where it is
+        if s.position[2] > 0.0:
+            tau, xc = _locate_touchdown(p, s, f, t, remaining, xn[2], xn)
+            _store(s, xc)
+        _log_contact(p, s, t + tau, TOUCHDOWN, s.velocity[0], s.velocity[1], s.velocity[2])
+        _touch_down(s)
+        t = t + tau
+        remaining = t_end - t
+        if remaining <= 0.0:
+            return
+    # Unreachable in practice (each pass returns or touches down once with zero
+    # velocity); stay at rest for safety.
+    _rest(p, s, remaining)
+
+
+@njit(cache=True)
+def advance(plants, i, n_steps):
+    """Integrate ``n_steps`` substeps of ``dt_s`` (the clock counts them).
+
+    Returns STATUS_OK, STATUS_LOG_FULL (returned early to have the contact log
+    read: ``state.steps`` says how far it got) or STATUS_DIVERGED.
+    """
+    p = plants[i].params
+    s = plants[i].state
+    f = plants[i].flow
+    for _ in range(n_steps):
+        if p.log_contacts and s.contacts > CONTACT_CAPACITY - _CONTACTS_PER_SUBSTEP:
+            return STATUS_LOG_FULL
+        _substep(p, s, f)
+        s.steps += 1
+        _update_mass(p, s, f)
+    return STATUS_OK if _finite(s) else STATUS_DIVERGED
+
+
+@njit(cache=True)
+def end_tick(plants, i, u1, u2, u3, u4):
+    """Hold the wrench (U1 N, U2..U4 N m) and integrate ``substeps`` substeps.
+
+    Returns STATUS_OK or STATUS_SATURATED (the held command clipped a rotor),
+    STATUS_BAD_COMMAND (nothing done), STATUS_LOG_FULL or STATUS_DIVERGED.
+    """
+    held = hold_command(plants, i, u1, u2, u3, u4)
+    if held < 0:
+        return held
+    status = advance(plants, i, plants[i].params.substeps)
+    return held if status == STATUS_OK else status
+
+
+# ----------------------------------------------------------------------------
+# Odometry as a node decodes it
+# ----------------------------------------------------------------------------
+
+@njit(cache=True)
+def odometry(plants, i, out13):
+    """The decoded odometry now into ``out13``: position (3) m, unit quaternion xyzw
+    (4), body-frame velocity (3) m/s, body rates (3) rad/s.
+
+    The quaternion normalised as ``quad_common.rotations.unit_quaternion``
+    does, the world velocity rotated by the raw quaternion. Returns
+    STATUS_BAD_QUATERNION (``out13`` untouched) where the node's decoding
+    would refuse the message.
+    """
+    s = plants[i].state
+    x, y, z, w = s.quaternion[0], s.quaternion[1], s.quaternion[2], s.quaternion[3]
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(w)):
+        return STATUS_BAD_QUATERNION
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if abs(norm - 1.0) > UNIT_NORM_TOLERANCE:
+        return STATUS_BAD_QUATERNION
+    for k in range(3):
+        out13[k] = s.position[k]
+        out13[10 + k] = s.body_rates[k]
+    out13[3] = x / norm
+    out13[4] = y / norm
+    out13[5] = z / norm
+    out13[6] = w / norm
+    out13[7], out13[8], out13[9] = rotate_world_to_body(x, y, z, w, s.velocity[0],
+                                                        s.velocity[1], s.velocity[2])
+    return STATUS_OK
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Load (or compile) every kernel a plant calls from Python, once per process.
+
+    A node pays this when it builds its plant, before its first deadline.
+    """
+    global _warm
+    if _warm:
+        return
+    plants = new_plants(1)
+    plants['params'] = (1e-3, 2, 1.0, 1.0, 1.0, 0.0, 1.0, 0.0, (1.0, 1.0, 1.0),
+                        (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 9.81, 1.0, True, 10.0, True)
+    plants['state']['quaternion'] = (0.0, 0.0, 0.0, 1.0)
+    plants['state']['position'] = (0.0, 0.0, 1.0)
+    update_mass(plants, 0)
+    events = new_records(EVENT, 1)
+    apply_event(plants, 0, events, 0)
+    apply_due_events(plants, 0, events, 0, 0)
+    hold_command(plants, 0, 1.0, 0.0, 0.0, 0.0)
+    end_tick(plants, 0, 1.0, 0.0, 0.0, 0.0)
+    advance(plants, 0, 1)
+    fly_free(plants, 0, 1)
+    derivative(plants, 0, np.empty(17))
+    odometry(plants, 0, np.empty(13))
+    flows = new_records(FLOW, 1)
+    flow_cumulative_kg(flows, 0, 0.0)
+    flow_time_of_cumulative_s(flows, 0, 0.0)
+    forward_mix(1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0)
+    inverse_mix(1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0)
+    clip_speed_sq(0.0, 0.0, 1.0)
+    _warm = True
