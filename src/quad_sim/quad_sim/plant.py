@@ -407,10 +407,6 @@ class Plant:
         pk.apply_event(self.record, 0, flow_event(profile), 0)
         self._flow = profile
 
-    def apply(self, events: np.ndarray, j: int) -> int:
-        """Apply ``events[j]`` (:data:`quad_sim.plant_kernel.EVENT`) now; the kernel's status."""
-        return pk.apply_event(self.record, 0, events, j)
-
     # -- read-outs -------------------------------------------------------------
     @property
     def vehicle(self):

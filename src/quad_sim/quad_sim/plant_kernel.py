@@ -215,14 +215,16 @@ def hold_command(plants, i, u1, u2, u3, u4):
 # Right-hand side and RK4
 # ----------------------------------------------------------------------------
 
-@njit(cache=True)
-def _rates(p, vx, vy, vz, qx, qy, qz, qw, wp, wq, wr, o1, o2, o3, o4, c1, c2, c3, c4, inv_m,
-           fx, fy, fz):
-    """The derivatives of velocity (3), quaternion (4), body rates (3) and rotor
-    speeds (4) at one state: Eq. (2)-(3), (5), (8), (9) and the rotor lag.
+# The part of the state the right-hand side reads is a 14-tuple ``y``: velocity
+# (3), quaternion (4), body rates (3), rotor speeds (4); its derivative ``k``
+# has the same layout (accelerations, quaternion rates, angular accelerations,
+# rotor accelerations), so an RK4 stage state is ``y + h k`` entry by entry.
 
-    o1..o4: rotor speeds, c1..c4: their command, rad/s.
-    """
+@njit(cache=True)
+def _rates(p, y, c1, c2, c3, c4, inv_m, fx, fy, fz):
+    """dy/dt of Eq. (2)-(3), (5), (8), (9) and the rotor lag; c1..c4: the rotor
+    speed command rad/s, fx, fy, fz: the world force N."""
+    vx, vy, vz, qx, qy, qz, qw, wp, wq, wr, o1, o2, o3, o4 = y
     s1, s2, s3, s4 = o1 * o1, o2 * o2, o3 * o3, o4 * o4
     u1, u2, u3, u4 = forward_mix(p.b, p.lb, p.d, s1, s2, s3, s4)
     w_sum = -o1 + o2 - o3 + o4                      # Eq. (8)
@@ -251,62 +253,61 @@ def _rates(p, vx, vy, vz, qx, qy, qz, qw, wp, wq, wr, o1, o2, o3, o4, c1, c2, c3
 
 
 @njit(cache=True)
+def _ahead(y, k, h):
+    """The stage state y + h k."""
+    return (y[0] + h * k[0], y[1] + h * k[1], y[2] + h * k[2], y[3] + h * k[3],
+            y[4] + h * k[4], y[5] + h * k[5], y[6] + h * k[6], y[7] + h * k[7],
+            y[8] + h * k[8], y[9] + h * k[9], y[10] + h * k[10], y[11] + h * k[11],
+            y[12] + h * k[12], y[13] + h * k[13])
+
+
+@njit(cache=True)
+def _weighted(a, h6, e1, e2, e3, e4):
+    """RK4's combination of the four stage slopes of one component."""
+    return a + h6 * (e1 + 2.0 * (e2 + e3) + e4)
+
+
+@njit(cache=True)
 def _rk4(p, s, m0, m_half, m1, dt_s):
     """One classic RK4 step of length dt_s from the state s, mass m0 at its start,
     m_half in its middle, m1 at its end; the new 17 values (position 3, velocity 3,
     renormalised quaternion 4, body rates 3, rotor speeds 4)."""
     c1, c2, c3, c4 = s.command[0], s.command[1], s.command[2], s.command[3]
     fx, fy, fz = s.force[0], s.force[1], s.force[2]
-    px, py, pz = s.position[0], s.position[1], s.position[2]
-    vx, vy, vz = s.velocity[0], s.velocity[1], s.velocity[2]
-    qx, qy, qz, qw = s.quaternion[0], s.quaternion[1], s.quaternion[2], s.quaternion[3]
-    wp, wq, wr = s.body_rates[0], s.body_rates[1], s.body_rates[2]
-    o1, o2, o3, o4 = s.rotor_speeds[0], s.rotor_speeds[1], s.rotor_speeds[2], s.rotor_speeds[3]
+    v, q, w, o = s.velocity, s.quaternion, s.body_rates, s.rotor_speeds
+    y1 = (v[0], v[1], v[2], q[0], q[1], q[2], q[3], w[0], w[1], w[2], o[0], o[1], o[2], o[3])
     h2 = 0.5 * dt_s
-    # k<stage>: a<axis> accelerations, e<component> quaternion rates, g<axis> angular
-    # accelerations, r<rotor> rotor accelerations.
-    a1x, a1y, a1z, e1x, e1y, e1z, e1w, g1p, g1q, g1r, r11, r12, r13, r14 = _rates(
-        p, vx, vy, vz, qx, qy, qz, qw, wp, wq, wr, o1, o2, o3, o4, c1, c2, c3, c4,
-        1.0 / m0, fx, fy, fz)
+    k1 = _rates(p, y1, c1, c2, c3, c4, 1.0 / m0, fx, fy, fz)
     inv_m = 1.0 / m_half
-    v2x, v2y, v2z = vx + h2 * a1x, vy + h2 * a1y, vz + h2 * a1z
-    a2x, a2y, a2z, e2x, e2y, e2z, e2w, g2p, g2q, g2r, r21, r22, r23, r24 = _rates(
-        p, v2x, v2y, v2z, qx + h2 * e1x, qy + h2 * e1y, qz + h2 * e1z, qw + h2 * e1w,
-        wp + h2 * g1p, wq + h2 * g1q, wr + h2 * g1r,
-        o1 + h2 * r11, o2 + h2 * r12, o3 + h2 * r13, o4 + h2 * r14, c1, c2, c3, c4,
-        inv_m, fx, fy, fz)
-    v3x, v3y, v3z = vx + h2 * a2x, vy + h2 * a2y, vz + h2 * a2z
-    a3x, a3y, a3z, e3x, e3y, e3z, e3w, g3p, g3q, g3r, r31, r32, r33, r34 = _rates(
-        p, v3x, v3y, v3z, qx + h2 * e2x, qy + h2 * e2y, qz + h2 * e2z, qw + h2 * e2w,
-        wp + h2 * g2p, wq + h2 * g2q, wr + h2 * g2r,
-        o1 + h2 * r21, o2 + h2 * r22, o3 + h2 * r23, o4 + h2 * r24, c1, c2, c3, c4,
-        inv_m, fx, fy, fz)
-    v4x, v4y, v4z = vx + dt_s * a3x, vy + dt_s * a3y, vz + dt_s * a3z
-    a4x, a4y, a4z, e4x, e4y, e4z, e4w, g4p, g4q, g4r, r41, r42, r43, r44 = _rates(
-        p, v4x, v4y, v4z, qx + dt_s * e3x, qy + dt_s * e3y, qz + dt_s * e3z, qw + dt_s * e3w,
-        wp + dt_s * g3p, wq + dt_s * g3q, wr + dt_s * g3r,
-        o1 + dt_s * r31, o2 + dt_s * r32, o3 + dt_s * r33, o4 + dt_s * r34, c1, c2, c3, c4,
-        1.0 / m1, fx, fy, fz)
+    y2 = _ahead(y1, k1, h2)
+    k2 = _rates(p, y2, c1, c2, c3, c4, inv_m, fx, fy, fz)
+    y3 = _ahead(y1, k2, h2)
+    k3 = _rates(p, y3, c1, c2, c3, c4, inv_m, fx, fy, fz)
+    y4 = _ahead(y1, k3, dt_s)
+    k4 = _rates(p, y4, c1, c2, c3, c4, 1.0 / m1, fx, fy, fz)
     h6 = dt_s / 6.0
-    nqx = qx + h6 * (e1x + 2.0 * (e2x + e3x) + e4x)
-    nqy = qy + h6 * (e1y + 2.0 * (e2y + e3y) + e4y)
-    nqz = qz + h6 * (e1z + 2.0 * (e2z + e3z) + e4z)
-    nqw = qw + h6 * (e1w + 2.0 * (e2w + e3w) + e4w)
+    yn = (_weighted(y1[0], h6, k1[0], k2[0], k3[0], k4[0]),
+          _weighted(y1[1], h6, k1[1], k2[1], k3[1], k4[1]),
+          _weighted(y1[2], h6, k1[2], k2[2], k3[2], k4[2]),
+          _weighted(y1[3], h6, k1[3], k2[3], k3[3], k4[3]),
+          _weighted(y1[4], h6, k1[4], k2[4], k3[4], k4[4]),
+          _weighted(y1[5], h6, k1[5], k2[5], k3[5], k4[5]),
+          _weighted(y1[6], h6, k1[6], k2[6], k3[6], k4[6]),
+          _weighted(y1[7], h6, k1[7], k2[7], k3[7], k4[7]),
+          _weighted(y1[8], h6, k1[8], k2[8], k3[8], k4[8]),
+          _weighted(y1[9], h6, k1[9], k2[9], k3[9], k4[9]),
+          _weighted(y1[10], h6, k1[10], k2[10], k3[10], k4[10]),
+          _weighted(y1[11], h6, k1[11], k2[11], k3[11], k4[11]),
+          _weighted(y1[12], h6, k1[12], k2[12], k3[12], k4[12]),
+          _weighted(y1[13], h6, k1[13], k2[13], k3[13], k4[13]))
+    nqx, nqy, nqz, nqw = yn[3], yn[4], yn[5], yn[6]
     n = 1.0 / math.sqrt(nqx * nqx + nqy * nqy + nqz * nqz + nqw * nqw)
-    return (px + h6 * (vx + 2.0 * (v2x + v3x) + v4x),
-            py + h6 * (vy + 2.0 * (v2y + v3y) + v4y),
-            pz + h6 * (vz + 2.0 * (v2z + v3z) + v4z),
-            vx + h6 * (a1x + 2.0 * (a2x + a3x) + a4x),
-            vy + h6 * (a1y + 2.0 * (a2y + a3y) + a4y),
-            vz + h6 * (a1z + 2.0 * (a2z + a3z) + a4z),
-            nqx * n, nqy * n, nqz * n, nqw * n,
-            wp + h6 * (g1p + 2.0 * (g2p + g3p) + g4p),
-            wq + h6 * (g1q + 2.0 * (g2q + g3q) + g4q),
-            wr + h6 * (g1r + 2.0 * (g2r + g3r) + g4r),
-            o1 + h6 * (r11 + 2.0 * (r21 + r31) + r41),
-            o2 + h6 * (r12 + 2.0 * (r22 + r32) + r42),
-            o3 + h6 * (r13 + 2.0 * (r23 + r33) + r43),
-            o4 + h6 * (r14 + 2.0 * (r24 + r34) + r44))
+    # The position's slope at each stage is the stage's velocity.
+    return (_weighted(s.position[0], h6, y1[0], y2[0], y3[0], y4[0]),
+            _weighted(s.position[1], h6, y1[1], y2[1], y3[1], y4[1]),
+            _weighted(s.position[2], h6, y1[2], y2[2], y3[2], y4[2]),
+            yn[0], yn[1], yn[2], nqx * n, nqy * n, nqz * n, nqw * n,
+            yn[7], yn[8], yn[9], yn[10], yn[11], yn[12], yn[13])
 
 
 @njit(cache=True)
@@ -332,10 +333,9 @@ def derivative(plants, i, out):
     if s.on_ground and not _lift_off_holds(plants[i].params, s, s.mass_kg):
         out[:] = 0.0
         return STATUS_OK
-    r = _rates(plants[i].params, s.velocity[0], s.velocity[1], s.velocity[2],
-               s.quaternion[0], s.quaternion[1], s.quaternion[2], s.quaternion[3],
-               s.body_rates[0], s.body_rates[1], s.body_rates[2],
-               s.rotor_speeds[0], s.rotor_speeds[1], s.rotor_speeds[2], s.rotor_speeds[3],
+    v, q, w, o = s.velocity, s.quaternion, s.body_rates, s.rotor_speeds
+    r = _rates(plants[i].params, (v[0], v[1], v[2], q[0], q[1], q[2], q[3], w[0], w[1], w[2],
+                                  o[0], o[1], o[2], o[3]),
                s.command[0], s.command[1], s.command[2], s.command[3], 1.0 / s.mass_kg,
                s.force[0], s.force[1], s.force[2])
     for k in range(3):
@@ -725,10 +725,11 @@ def warm_up() -> None:
     if _warm:
         return
     plants = new_plants(1)
-    plants['params'] = (1e-3, 2, 1.0, 1.0, 1.0, 0.0, 1.0, 0.0, (1.0, 1.0, 1.0),
-                        (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 9.81, 1.0, True, 10.0, True)
-    plants['state']['quaternion'] = (0.0, 0.0, 0.0, 1.0)
-    plants['state']['position'] = (0.0, 0.0, 1.0)
+    p, s = plants['params'], plants['state']
+    p['dt_s'], p['substeps'], p['b'], p['lb'], p['d'] = 1e-3, 2, 1.0, 1.0, 1.0
+    p['speed_sq_max'], p['inv_inertia'], p['gravity'] = 1.0, 1.0, 9.81
+    p['airframe_mass_kg'], p['lagged'], p['inv_tau'], p['log_contacts'] = 1.0, True, 10.0, True
+    s['position'], s['quaternion'] = (0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0)
     update_mass(plants, 0)
     events = new_records(EVENT, 1)
     apply_event(plants, 0, events, 0)

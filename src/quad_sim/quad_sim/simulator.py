@@ -164,7 +164,10 @@ class SimulatorCore:
 
         Returns the plant's saturation report for the command (or None; always
         None with ``report=False``, which skips building it: the offline
-        engine's hot path, same trajectory).
+        engine's hot path, same trajectory). One compiled call holds the
+        command and integrates the substeps. Raises
+        :class:`~quad_sim.plant.PlantDivergedError` if the state is no longer
+        finite (the physics cannot go on).
         """
         saturation = None
         if wrench_command is None:

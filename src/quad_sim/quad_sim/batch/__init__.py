@@ -6,9 +6,9 @@ of vehicles in numba-compiled code. Each kernel mirrors one of the
 engine's objects, tick for tick and float for float, and lives beside it
 (DESIGN.md section 1: the controller math stays in its package):
 
-* :mod:`.plant_kernel`: :class:`quad_sim.simulator.SimulatorCore` (its
-  :class:`~quad_sim.plant.Plant`, event queue and mixer; ideal motors or
-  first-order rotor lag);
+* :mod:`quad_sim.plant_kernel`: the plant's own code (what
+  :class:`~quad_sim.plant.Plant`, so :class:`quad_sim.simulator.SimulatorCore`,
+  steps; the batch copies each core's plant record and packs its queued events);
 * :mod:`fo_attitude_controller.kernel`:
   :class:`~fo_attitude_controller.stage.AttitudeStage`;
 * :mod:`ib_position_controller.kernel`:
