@@ -11,7 +11,8 @@ import pytest
 from scipy.integrate import quad
 
 from quad_common.config import load_vehicle
-from quad_sim.payload import DropError, FlowProfile, FlowProfileError, PayloadError, PayloadMassError
+from quad_sim.payload import (DropError, FlowProfile, FlowProfileError, PayloadError,
+                              PayloadMassError)
 from quad_sim.plant import Plant
 
 VEHICLE = load_vehicle()

@@ -154,7 +154,8 @@ def simulate(objective, specs: list[LoopSpecs]) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _fly(attitude_params, attitude_state, plants, setpoints, moments, is_moment, n_ticks, dt, step_ns, weight_n, e_max, r_max, band, k_within,
+def _fly(attitude_params, attitude_state, plants, setpoints,
+         moments, is_moment, n_ticks, dt, step_ns, weight_n, e_max, r_max, band, k_within,
          terms):
     """Every (candidate, experiment) flight of :func:`simulate`; ``terms`` is filled."""
     odom = np.zeros(13)
