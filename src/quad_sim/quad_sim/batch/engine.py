@@ -181,15 +181,6 @@ def _pack(run: OfflineRun) -> tuple:
     return plant, events, attitude, position, estimator
 
 
-def _padded(arrays, fill) -> np.ndarray:
-    """Stack along a new first axis; pad every other axis at its end with ``fill``."""
-    shape = tuple(max(sizes) for sizes in zip(*(a.shape for a in arrays)))
-    out = np.full((len(arrays),) + shape, fill, dtype=arrays[0].dtype)
-    for i, a in enumerate(arrays):
-        out[(i,) + tuple(slice(0, n) for n in a.shape)] = a
-    return out
-
-
 def _stack(packs) -> list:
     """The batch's arrays: each vehicle's of :func:`_pack` stacked along a first axis.
 
