@@ -265,11 +265,7 @@ class Plant:
         p['speed_sq_max'] = self._mixer.rotor_speed_max_rad_s ** 2
         p['airframe_mass_kg'] = vehicle.airframe_mass_kg
         p['log_contacts'] = True
-        self._state = self.record['state']
-        self._x = np.ndarray((STATE_SIZE,), np.float64, buffer=self.record,
-                             offset=_STATE_OFFSET)
-        self._allocation = np.ndarray((16,), np.float64, buffer=self.record,
-                                      offset=_ALLOCATION_OFFSET)
+        self._views()
         self._x[:] = x
         s = self._state
         s['on_ground'] = x[2] == 0.0
@@ -284,6 +280,25 @@ class Plant:
         pk.update_mass(self.record, 0)
         self._flow: FlowProfile | None = None
         self._report: SaturationReport | None = None
+
+    def _views(self) -> None:
+        """Views into the record: its state, the (17,) vector, the held allocation."""
+        self._state = self.record['state']
+        self._x = np.ndarray((STATE_SIZE,), np.float64, buffer=self.record,
+                             offset=_STATE_OFFSET)
+        self._allocation = np.ndarray((16,), np.float64, buffer=self.record,
+                                      offset=_ALLOCATION_OFFSET)
+
+    def __getstate__(self) -> dict:
+        # A view pickles (and deep-copies) as an array of its own: rebuild them.
+        state = self.__dict__.copy()
+        for name in ('_state', '_x', '_allocation'):
+            del state[name]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._views()
 
     # ------------------------------------------------------------------
     def _validated_state(self, state) -> list[float]:

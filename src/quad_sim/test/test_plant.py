@@ -339,3 +339,18 @@ def test_report_rk4_substeps_per_second(vehicle, capsys):
     with capsys.disabled():
         print(f'\n[quad_sim.plant] RK4 substeps/s: {rate_flow:,.0f} (with flow), '
               f'{rate_ticks:,.0f} (advance(0.002) per tick, no flow)')
+
+
+def test_a_copied_plant_flies_on_its_own(vehicle):
+    import copy
+    import pickle
+    plant = Plant(vehicle, state=airborne_state(z=2.0))
+    plant.set_command([300.0, 0.0, 0.0, 0.0])
+    for twin in (copy.deepcopy(plant), pickle.loads(pickle.dumps(plant))):
+        before = plant.state_values
+        twin.advance(0.1)
+        assert plant.state_values == before
+        assert twin.state_values != before and twin.state_values == tuple(twin.state_vector)
+        assert twin.time_s == pytest.approx(0.1)
+    plant.advance(0.1)
+    assert plant.state_values == twin.state_values
