@@ -354,3 +354,27 @@ def test_a_copied_plant_flies_on_its_own(vehicle):
         assert twin.time_s == pytest.approx(0.1)
     plant.advance(0.1)
     assert plant.state_values == twin.state_values
+
+
+def test_rocking_on_the_gear_reports_every_contact(vehicle):
+    # Just over the weight with a roll torque: it lifts off, tilts until the thrust
+    # no longer carries it, sets down level, lifts off again, dozens of times in one
+    # advance() (more contacts than the kernel logs per call).
+    def rocking():
+        plant = Plant(vehicle)
+        weight = plant.mass_kg * vehicle.gravity_m_s2
+        plant.set_command([1.02 * weight, 0.5, 0.0, 0.0])
+        return plant
+
+    plant = rocking()
+    events = plant.advance(5.0).contact_events
+    assert len(events) > 40
+    kinds = [e.kind for e in events]
+    assert kinds[0::2] == [ContactKind.LIFTOFF] * len(kinds[0::2])
+    assert kinds[1::2] == [ContactKind.TOUCHDOWN] * len(kinds[1::2])
+    times = [e.time_s for e in events]
+    assert times == sorted(times) and 0.0 <= times[0] and times[-1] <= 5.0
+    # The same contacts and state, a substep at a time.
+    stepped = rocking()
+    one_by_one = sum((stepped.advance_steps(1).contact_events for _ in range(5000)), ())
+    assert one_by_one == events and stepped.state_values == plant.state_values
