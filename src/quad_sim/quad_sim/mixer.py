@@ -104,9 +104,9 @@ class SaturationReport:
         """
         v = _readonly(values)
         requested_sq = v[8:12]
-        return cls(v[4:8], v[12:16], requested_sq, v[0:4],
-                   _readonly(requested_sq < speed_sq_min, bool),
-                   _readonly(requested_sq > speed_sq_max, bool))
+        low, high = requested_sq < speed_sq_min, requested_sq > speed_sq_max
+        low.flags.writeable = high.flags.writeable = False
+        return cls(v[4:8], v[12:16], requested_sq, v[0:4], low, high)
 
     @property
     def saturated(self) -> bool:
