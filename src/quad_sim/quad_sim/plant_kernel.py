@@ -83,6 +83,7 @@ PLANT_STATE = np.dtype([
     ('quaternion', 'f8', (4,)),        # body->world (x, y, z, w)
     ('body_rates', 'f8', (3,)),        # p, q, r, base_link FLU, rad/s
     ('rotor_speeds', 'f8', (4,)),      # Omega_1..4, rad/s
+    ('step', 'f8', (17,)),             # an RK4 step's result, not yet taken (the five above)
     ('command', 'f8', (4,)),           # held rotor speed command (clipped), rad/s
     ('wrench', 'f8', (4,)),            # held requested wrench U1 N, U2..U4 N m
     ('speed_sq_requested', 'f8', (4,)),  # inverse mixer before the clip, rad^2/s^2
@@ -270,8 +271,8 @@ def _weighted(a, h6, e1, e2, e3, e4):
 @njit(cache=True)
 def _rk4(p, s, m0, m_half, m1, dt_s):
     """One classic RK4 step of length dt_s from the state s, mass m0 at its start,
-    m_half in its middle, m1 at its end; the new 17 values (position 3, velocity 3,
-    renormalised quaternion 4, body rates 3, rotor speeds 4)."""
+    m_half in its middle, m1 at its end, into ``s.step``: position 3, velocity 3,
+    renormalised quaternion 4, body rates 3, rotor speeds 4."""
     c1, c2, c3, c4 = s.command[0], s.command[1], s.command[2], s.command[3]
     fx, fy, fz = s.force[0], s.force[1], s.force[2]
     v, q, w, o = s.velocity, s.quaternion, s.body_rates, s.rotor_speeds
@@ -286,33 +287,20 @@ def _rk4(p, s, m0, m_half, m1, dt_s):
     y4 = _ahead(y1, k3, dt_s)
     k4 = _rates(p, y4, c1, c2, c3, c4, 1.0 / m1, fx, fy, fz)
     h6 = dt_s / 6.0
-    yn = (_weighted(y1[0], h6, k1[0], k2[0], k3[0], k4[0]),
-          _weighted(y1[1], h6, k1[1], k2[1], k3[1], k4[1]),
-          _weighted(y1[2], h6, k1[2], k2[2], k3[2], k4[2]),
-          _weighted(y1[3], h6, k1[3], k2[3], k3[3], k4[3]),
-          _weighted(y1[4], h6, k1[4], k2[4], k3[4], k4[4]),
-          _weighted(y1[5], h6, k1[5], k2[5], k3[5], k4[5]),
-          _weighted(y1[6], h6, k1[6], k2[6], k3[6], k4[6]),
-          _weighted(y1[7], h6, k1[7], k2[7], k3[7], k4[7]),
-          _weighted(y1[8], h6, k1[8], k2[8], k3[8], k4[8]),
-          _weighted(y1[9], h6, k1[9], k2[9], k3[9], k4[9]),
-          _weighted(y1[10], h6, k1[10], k2[10], k3[10], k4[10]),
-          _weighted(y1[11], h6, k1[11], k2[11], k3[11], k4[11]),
-          _weighted(y1[12], h6, k1[12], k2[12], k3[12], k4[12]),
-          _weighted(y1[13], h6, k1[13], k2[13], k3[13], k4[13]))
-    nqx, nqy, nqz, nqw = yn[3], yn[4], yn[5], yn[6]
-    n = 1.0 / math.sqrt(nqx * nqx + nqy * nqy + nqz * nqz + nqw * nqw)
-    # The position's slope at each stage is the stage's velocity.
-    return (_weighted(s.position[0], h6, y1[0], y2[0], y3[0], y4[0]),
-            _weighted(s.position[1], h6, y1[1], y2[1], y3[1], y4[1]),
-            _weighted(s.position[2], h6, y1[2], y2[2], y3[2], y4[2]),
-            yn[0], yn[1], yn[2], nqx * n, nqy * n, nqz * n, nqw * n,
-            yn[7], yn[8], yn[9], yn[10], yn[11], yn[12], yn[13])
+    x = s.step
+    for j in range(3):           # the position's slope at each stage is its velocity
+        x[j] = _weighted(s.position[j], h6, y1[j], y2[j], y3[j], y4[j])
+    for j in range(14):
+        x[3 + j] = _weighted(y1[j], h6, k1[j], k2[j], k3[j], k4[j])
+    n = 1.0 / math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
+    for j in range(6, 10):
+        x[j] *= n
 
 
 @njit(cache=True)
-def _store(s, x):
-    """Write the 17 values of _rk4 into the state."""
+def _store(s):
+    """Take the step _rk4 made."""
+    x = s.step
     for k in range(3):
         s.position[k] = x[k]
         s.velocity[k] = x[3 + k]
@@ -324,7 +312,7 @@ def _store(s, x):
 
 @njit(cache=True)
 def derivative(plants, i, out):
-    """dx/dt of the current state into ``out`` (17: the layout of _rk4's result).
+    """dx/dt of the current state into ``out`` (17: the layout of ``state.step``).
 
     With the held command and force and the mass now; all zeros while resting
     on the ground (unless the lift-off condition already holds).
@@ -353,7 +341,8 @@ def fly_free(plants, i, n_steps):
     s = plants[i].state
     m = s.mass_kg
     for _ in range(n_steps):
-        _store(s, _rk4(p, s, m, m, m, p.dt_s))
+        _rk4(p, s, m, m, m, p.dt_s)
+        _store(s)
     return STATUS_OK if _finite(s) else STATUS_DIVERGED
 
 
@@ -525,12 +514,15 @@ def _finite(s):
 
 @njit(cache=True)
 def _flight_step(p, s, f, t_s, dt_s):
-    """One RK4 flight step of dt_s from t_s with the mass of the payload model."""
+    """One RK4 flight step of dt_s from t_s with the mass of the payload model, into
+    ``s.step``; its z."""
     if f.points == 0:
         m0 = _mass_at(p, s, f, t_s)
-        return _rk4(p, s, m0, m0, m0, dt_s)
-    return _rk4(p, s, _mass_at(p, s, f, t_s), _mass_at(p, s, f, t_s + 0.5 * dt_s),
-                _mass_at(p, s, f, t_s + dt_s), dt_s)
+        _rk4(p, s, m0, m0, m0, dt_s)
+    else:
+        _rk4(p, s, _mass_at(p, s, f, t_s), _mass_at(p, s, f, t_s + 0.5 * dt_s),
+             _mass_at(p, s, f, t_s + dt_s), dt_s)
+    return s.step[2]
 
 
 @njit(cache=True)
@@ -556,20 +548,18 @@ def _rest(p, s, dt_s):
 
 
 @njit(cache=True)
-def _locate_touchdown(p, s, f, t_s, dt_s, z_end, x_end):
-    """Step length in (0, dt_s] at which z crosses 0 and the state there
-    (Illinois search on the RK4 step length)."""
+def _locate_touchdown(p, s, f, t_s, dt_s, z_end):
+    """Step length in (0, dt_s] at which z crosses 0 (Illinois search on the RK4
+    step length); the step to there is left in ``s.step``."""
     a, fa = 0.0, s.position[2]
     b, fb = dt_s, z_end
-    best_c, best_x = dt_s, x_end        # both replaced by the first iteration
+    c = dt_s
     side = 0
     for _ in range(60):
         c = (a * fb - b * fa) / (fb - fa)
         if not (a < c and c < b):
             c = 0.5 * (a + b)
-        xc = _flight_step(p, s, f, t_s, c)
-        fc = xc[2]
-        best_c, best_x = c, xc
+        fc = _flight_step(p, s, f, t_s, c)
         if fc == 0.0 or (b - a) <= 1e-13 * dt_s or abs(fc) < 1e-14:
             break
         if fc > 0.0:
@@ -582,7 +572,7 @@ def _locate_touchdown(p, s, f, t_s, dt_s, z_end, x_end):
             if side == -1:
                 fa *= 0.5
             side = -1
-    return best_c, best_x
+    return c
 
 
 @njit(cache=True)
@@ -628,14 +618,14 @@ def _substep(p, s, f):
             else:
                 _rest(p, s, remaining)
                 return
-        xn = _flight_step(p, s, f, t, remaining)
-        if xn[2] >= 0.0:
-            _store(s, xn)
+        z_end = _flight_step(p, s, f, t, remaining)
+        if z_end >= 0.0:
+            _store(s)
             return
         tau = 0.0                        # touches down where it is
         if s.position[2] > 0.0:
-            tau, xc = _locate_touchdown(p, s, f, t, remaining, xn[2], xn)
-            _store(s, xc)
+            tau = _locate_touchdown(p, s, f, t, remaining, z_end)
+            _store(s)
         _log_contact(p, s, t + tau, TOUCHDOWN, s.velocity[0], s.velocity[1], s.velocity[2])
         _touch_down(s)
         t = t + tau
