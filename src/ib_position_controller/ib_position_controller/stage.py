@@ -443,8 +443,10 @@ class PositionStage:
 
     @property
     def arrays(self) -> kernel.PositionArrays:
-        """The stage's own arrays (one row), as :func:`~ib_position_controller.kernel.position_step`
-        takes them; the batch engine copies them."""
+        """The stage's own arrays (one row), as ``kernel.position_step`` takes them.
+
+        The batch engine copies them.
+        """
         return kernel.PositionArrays(self._position, self._knots, self._setpoints, self._points)
 
     # -- setpoints -------------------------------------------------------

@@ -12,7 +12,6 @@ gets exactly the values the node code gets.
 
 from __future__ import annotations
 
-import math
 
 from numba import njit
 

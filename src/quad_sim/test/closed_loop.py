@@ -247,7 +247,8 @@ def fly(plant: Plant, attitude, duration_s: float, *, position=None, estimator=N
     if reference is None:
         ref_fn = None
     elif isinstance(reference, PositionReference):
-        ref_fn = (lambda _t, r=reference: r)
+        def ref_fn(_t, r=reference):
+            return r
     else:
         ref_fn = reference
     is_lyap = isinstance(estimator, LyapunovMassEstimator)

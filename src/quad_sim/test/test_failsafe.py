@@ -1,4 +1,4 @@
-"""The land failsafe on the full plant: level, descend at the set rate, motors off on the ground."""
+"""The land failsafe on the full plant: level, descend at the set rate, motors off on landing."""
 
 import math
 

@@ -20,11 +20,11 @@ def mixer(vehicle):
 
 
 def test_forward_matches_eq9_term_by_term(vehicle, mixer):
-    b, l, d = vehicle.thrust_coeff_n_s2, vehicle.arm_length_m, vehicle.drag_torque_coeff_n_m_s2
+    b, arm, d = vehicle.thrust_coeff_n_s2, vehicle.arm_length_m, vehicle.drag_torque_coeff_n_m_s2
     w = np.array([1100.0, 1250.0, 1320.0, 1410.0])
     s = w ** 2
     u = mixer.wrench_from_rotor_speeds(w)
-    expected = [b * s.sum(), l * b * (s[3] - s[1]), l * b * (s[2] - s[0]),
+    expected = [b * s.sum(), arm * b * (s[3] - s[1]), arm * b * (s[2] - s[0]),
                 d * (-s[0] + s[1] - s[2] + s[3])]
     np.testing.assert_allclose(u, expected, rtol=1e-15, atol=0)
     np.testing.assert_allclose(mixer.matrix @ s, expected, rtol=1e-14)
@@ -54,8 +54,8 @@ def test_closed_form_inverse_is_matrix_inverse(vehicle, mixer):
 
 def test_rotor_layout_front_right_back_left_with_spin_directions(vehicle, mixer):
     """Eq. (9)'s signs are r_i x F_i for a '+' layout in FLU and drag reactions."""
-    l, b, d = vehicle.arm_length_m, vehicle.thrust_coeff_n_s2, vehicle.drag_torque_coeff_n_m_s2
-    positions = {1: (l, 0.0, 0.0), 2: (0.0, -l, 0.0), 3: (-l, 0.0, 0.0), 4: (0.0, l, 0.0)}
+    arm, b, d = vehicle.arm_length_m, vehicle.thrust_coeff_n_s2, vehicle.drag_torque_coeff_n_m_s2
+    positions = {1: (arm, 0.0, 0.0), 2: (0.0, -arm, 0.0), 3: (-arm, 0.0, 0.0), 4: (0.0, arm, 0.0)}
     spin = {1: +1, 2: -1, 3: +1, 4: -1}   # +1 = counter-clockwise seen from above (+z)
     omega_sq = 1.0e6
     for i in range(1, 5):

@@ -360,7 +360,7 @@ class AttitudeObjective:
 
     # -- optional full closed loop ------------------------------------------------
     def _position_run(self, x):
-        """The ``position_step`` scenario's OfflineRun with candidate ``x``'s attitude parameters."""
+        """The ``position_step`` scenario's OfflineRun with candidate ``x``'s attitude gains."""
         from quad_sim.engine import OfflineRun
         from quad_sim.scenario import load_scenario
 
