@@ -1,7 +1,7 @@
 """Gains of the cascade FOPI/FOPD attitude controller and its PID baseline.
 
 Pure module (no ROS). Frozen dataclasses, each with ``validate()`` raising
-:class:`GainsError` (a ``ValueError``) whose message names the parameter key
+:class:`GainsError` (a ``quad_common.config.ConfigError``) whose message names the parameter key
 and the offending value. :func:`fo_gains_from_mapping` and
 :func:`pid_gains_from_mapping` build them from a plain mapping of dotted keys
 (``'roll_angle.kp'``, ``'fractional.method'``, ...; nested mappings are
@@ -45,6 +45,8 @@ import typing
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from typing import Any, Mapping
 
+from quad_common.config import ConfigError
+
 from .fractional import METHODS
 
 ANTI_WINDUP_MODES = ('back_calculation', 'clamping', 'none')
@@ -52,22 +54,20 @@ AXES = ('roll', 'pitch', 'yaw')
 MAX_GL_MEMORY_S = 600.0
 
 
-class GainsError(ValueError):
-    """A gain or controller setting is invalid.
+class GainsError(ConfigError):
+    """A gain or controller setting is invalid (a :class:`~quad_common.config.ConfigError`).
 
     Attributes
     ----------
-    field : str
-        The parameter key, e.g. ``'roll_angle.lambda'``.
+    key : str
+        The parameter key within the set's section, e.g. ``'roll_angle.lambda'``.
     value : Any
         The rejected value.
     """
 
-    def __init__(self, field_name: str, value: Any, problem: str):
-        self.field = field_name
+    def __init__(self, key: str, value: Any, problem: str):
         self.value = value
-        self.problem = problem
-        super().__init__(f'{field_name}: {problem}, got {value!r}')
+        super().__init__('', key, f'{problem}, got {value!r}')
 
 
 def _meta(unit: str, doc: str) -> dict[str, str]:

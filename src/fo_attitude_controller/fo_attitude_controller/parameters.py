@@ -9,11 +9,12 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-from quad_common.param_spec import ParamSpec
+from quad_common.config import ConfigError
+from quad_common.param_spec import ParamSpec, section
 
 from fo_attitude_controller.cascade import (FOCascadeAttitudeController,
                                             PIDCascadeAttitudeController)
-from fo_attitude_controller.gains import (FOAttitudeGains, PIDAttitudeGains,
+from fo_attitude_controller.gains import (FOAttitudeGains, GainsError, PIDAttitudeGains,
                                           fo_gains_from_mapping, gains_to_mapping,
                                           parameter_descriptions, pid_gains_from_mapping)
 from fo_attitude_controller.stage import AttitudeStage
@@ -43,18 +44,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
 )
 
 
-def _section(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
-    return {name[len(prefix) + 1:]: value for name, value in values.items()
-            if name.startswith(prefix + '.')}
-
-
 def failsafe_hover_thrust_n(values: Mapping[str, Any], vehicle, source: str) -> float:
     """m g of ``nominal_mass_kg`` (N), after checking it against the vehicle's mass range.
 
     Raises ConfigError naming ``nominal_mass_kg`` if it is outside
     [airframe, maximum take-off] mass.
     """
-    from quad_common.config import ConfigError
     mass_kg = values['nominal_mass_kg']
     low, high = vehicle.airframe_mass_kg, vehicle.max_takeoff_mass_kg
     if not low <= mass_kg <= high:
@@ -65,10 +60,12 @@ def failsafe_hover_thrust_n(values: Mapping[str, Any], vehicle, source: str) -> 
 
 def build_attitude_stage(values: Mapping[str, Any], dt_s: float) -> AttitudeStage:
     """The controller and its setpoint handling from resolved parameter values."""
-    if values['controller'] == 'fopid':
-        gains = fo_gains_from_mapping(_section(values, 'fopid'))
-    else:
-        gains = pid_gains_from_mapping(_section(values, 'pid'))
+    controller = values['controller']
+    from_mapping = fo_gains_from_mapping if controller == 'fopid' else pid_gains_from_mapping
+    try:
+        gains = from_mapping(section(values, controller))
+    except GainsError as exc:
+        raise ConfigError('', f'{controller}.{exc.key}', exc.problem) from exc
     return attitude_stage_of(gains, dt_s, values['setpoint_timeout_s'])
 
 

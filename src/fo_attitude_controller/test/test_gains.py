@@ -52,7 +52,7 @@ def test_nan_is_rejected_naming_the_field(kind):
     for key in keys:
         with pytest.raises(GainsError) as info:
             build({key: math.nan})
-        assert info.value.field == key
+        assert info.value.key == key
         assert key in str(info.value) and 'nan' in str(info.value)
 
 
@@ -72,7 +72,7 @@ def test_negative_gains_are_rejected(kind, leaf):
 def test_orders_outside_open_interval_are_rejected(key, value):
     with pytest.raises(GainsError) as info:
         fo_gains_from_mapping({key: value})
-    assert info.value.field == key
+    assert info.value.key == key
     assert key in str(info.value)
 
 
@@ -97,7 +97,7 @@ def test_unknown_keys_are_rejected(kind, key):
     _, build = BUILDERS[kind]
     with pytest.raises(GainsError, match='unknown parameter') as info:
         build({key: 1.0})
-    assert info.value.field == key
+    assert info.value.key == key
     assert str(info.value).startswith(key + ':')
 
 
@@ -124,7 +124,7 @@ def test_unknown_keys_are_rejected(kind, key):
 def test_bad_values_are_rejected_with_reason(key, value, problem):
     with pytest.raises(GainsError) as info:
         fo_gains_from_mapping({key: value})
-    assert info.value.field == key
+    assert info.value.key == key
     assert info.value.value is value or info.value.value == value
     assert problem in str(info.value)
 

@@ -36,7 +36,7 @@ import numpy as np
 from quad_common.config import ConfigError, VehicleParams
 from quad_common.lockstep import out_of_order
 from quad_common.limits import MAX_ACCELERATION_M_S2, MAX_SPEED_M_S, norm_beyond
-from quad_common.param_spec import ParamSpec
+from quad_common.param_spec import ParamSpec, section
 from quad_common.rotations import (NotUnitQuaternion, quaternion_to_euler,
                                    rotate_body_to_world, unit_quaternion)
 
@@ -606,11 +606,6 @@ class PositionStage:
 
 
 # -- building -------------------------------------------------------------------
-def _section(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
-    return {name[len(prefix) + 1:]: value for name, value in values.items()
-            if name.startswith(prefix + '.')}
-
-
 def _build(factory, mapping: Mapping[str, Any], names: Mapping[str, str], source: str):
     """``factory(mapping)``; a ParameterError is re-raised naming the ROS parameter."""
     try:
@@ -642,7 +637,7 @@ def build_position_stage(values: Mapping[str, Any], vehicle: VehicleParams, dt_s
         ``nominal_mass_kg``, ...) and the problem. Both gain sets are
         validated whichever controller is selected.
     """
-    ib_values, pid_values = _section(values, 'ib'), _section(values, 'pid')
+    ib_values, pid_values = section(values, 'ib'), section(values, 'pid')
     ib_gains = _build(BacksteppingGains.from_mapping, ib_values,
                       {key: f'ib.{key}' for key in ib_values}, source)
     pid_gains = _build(PidPositionGains.from_mapping, pid_values,

@@ -32,7 +32,7 @@ from __future__ import annotations
 from typing import Any, Mapping, NamedTuple, Optional
 
 from quad_common.config import ConfigError, Schedule, VehicleParams
-from quad_common.param_spec import ParamSpec
+from quad_common.param_spec import ParamSpec, section
 
 from mass_estimator import kernel
 from mass_estimator.config import (EstimatorParameterError, HoverThrustKfParams,
@@ -318,15 +318,10 @@ class EstimatorStage:
 
 
 # -- building -------------------------------------------------------------------
-def _section(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
-    return {name[len(prefix) + 1:]: value for name, value in values.items()
-            if name.startswith(prefix + '.')}
-
-
 def _build(factory, prefix: str, values: Mapping[str, Any], source: str):
     """``factory(section)``; a parameter error is re-raised naming ``<prefix>.<key>``."""
     try:
-        return factory(_section(values, prefix))
+        return factory(section(values, prefix))
     except EstimatorParameterError as exc:
         raise ConfigError(source, f'{prefix}.{exc.key}', exc.problem) from exc
 

@@ -24,14 +24,19 @@ CONFIG_DIR_ENV = 'QUAD_CONFIG_DIR'
 
 
 class ConfigError(ValueError):
-    """A configuration file is missing, malformed or holds an invalid value."""
+    """A configuration file is missing, malformed or holds an invalid value.
+
+    The one error type of every parameter check: ``source`` (the file, node
+    or section; '' where the caller adds it), ``key`` (the parameter, dotted)
+    and ``problem`` (what is wrong, with the value).
+    """
 
     def __init__(self, source: str, key: str, problem: str):
         self.source = str(source)
         self.key = key
         self.problem = problem
-        where = f'{self.source}: {key}' if key else self.source
-        super().__init__(f'{where}: {problem}')
+        where = ': '.join(part for part in (self.source, key) if part)
+        super().__init__(f'{where}: {problem}' if where else problem)
 
 
 def config_dir() -> Path:

@@ -109,6 +109,12 @@ def flatten(mapping: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
     return flat
 
 
+def section(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+    """The ``prefix.*`` entries of flat values, unprefixed: ``fopid.roll.kp`` -> ``roll.kp``."""
+    return {name[len(prefix) + 1:]: value for name, value in values.items()
+            if name.startswith(prefix + '.')}
+
+
 def load_node_parameters(path: Path | str, node_fqn: str) -> dict[str, Any]:
     """The ``ros__parameters`` of one node in a ROS 2 parameter file, flattened.
 
