@@ -31,6 +31,8 @@ $(BUILD_STAMP): $(STAMP) $(SOURCES) $(PACKAGES)
 	$(ENV) colcon --log-base log build --base-paths src --build-base build --install-base install \
 	  --event-handlers console_cohesion- console_stderr- summary+ status- \
 	  || { echo "colcon build failed: see log/latest_build/"; exit 1; }
+	@echo "== compiling the numba kernels into their cache (python -m quad_sim.warm)"
+	$(ENV) python -m quad_sim.warm
 	touch $@
 
 build: $(BUILD_STAMP)

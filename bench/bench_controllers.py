@@ -2,15 +2,17 @@
 """Benchmark: microseconds per update of each controller stage in closed loop (not a test).
 
 Complements ``bench_attitude.py`` (the attitude cascades alone, per
-fractional method, on synthetic inputs): here each stage is timed where it
-runs, inside one offline-engine flight of ``constant_mass`` (10 s), with
-the inputs it really gets: the attitude stage (500 Hz), the position stage
-(100 Hz) and the mass estimator (100 Hz; Lyapunov law Eq. 34 and the
-hover-thrust Kalman filter) of the ``fo_ib`` set, and the attitude and
-position stages of the ``pid`` set. ``step()`` of each stage is wrapped by
-a ``perf_counter`` pair; the figure is the median over its calls (the
-stage's decode-free work: what the node does between decoding and
-publishing). Ratios are against the PID stage of the same kind.
+fractional method, on synthetic inputs): here each stage is timed on the
+inputs it really gets, those of one offline-engine flight of
+``constant_mass`` (10 s), stepped as its node steps it
+(:func:`benchlib.stage_step_costs`): the attitude stage (500 Hz), the
+position stage (100 Hz) and the mass estimator (100 Hz; Lyapunov law
+Eq. 34 and the hover-thrust Kalman filter) of the ``fo_ib`` set, and the
+attitude and position stages of the ``pid`` set. ``step()`` of each stage
+is wrapped by a ``perf_counter`` pair; the figure is the median over its
+calls (the stage's decode-free work: what the node does between decoding
+and publishing, the compiled kernel and the call into it). Ratios are
+against the PID stage of the same kind.
 
 Usage::
 
@@ -20,37 +22,16 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 from pathlib import Path
-
-_ROOT = Path(__file__).resolve().parents[1]
-for _pkg in ('quad_common', 'quad_sim', 'fo_attitude_controller', 'ib_position_controller',
-             'mass_estimator'):
-    sys.path.insert(0, str(_ROOT / 'src' / _pkg))
-
-from quad_common.config import load_vehicle  # noqa: E402
-
-from quad_sim.engine import OfflineRun  # noqa: E402
-from quad_sim.scenario import load_scenario  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import benchlib  # noqa: E402
 
 
 def time_set(controller_set: str, estimator: str = 'lyapunov') -> dict:
-    vehicle = load_vehicle()
-    run = OfflineRun(load_scenario('constant_mass', vehicle), controller_set, duration_s=10.0,
-                     estimator=estimator, vehicle=vehicle)
-    samples = {'attitude': [], 'position': []}
-    benchlib.time_calls(run.stages.attitude, 'step', samples['attitude'])
-    benchlib.time_calls(run.stages.position, 'step', samples['position'])
-    if run.stages.estimator is not None:
-        samples['estimator'] = []
-        benchlib.time_calls(run.stages.estimator, 'step', samples['estimator'])
-    run.run()
-    return {k: {'median_us': statistics.median(v) * 1e6, 'calls': len(v)}
-            for k, v in samples.items()}
+    return {kind: r for kind, r in benchlib.stage_step_costs(controller_set, estimator).items()
+            if r['calls']}
 
 
 def main(argv=None) -> int:

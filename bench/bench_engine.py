@@ -14,16 +14,17 @@ The experiment (issue #8 item 1): from hover/rest, a position step to
   (25 kg, step to (1, 1, 1) from rest on the ground) with the ``fo_ib`` set:
   FOPI/FOPD attitude cascade (Oustaloup), integral backstepping, Lyapunov
   mass estimator, the 6-DOF plant with rotor lag, ground contact and
-  variable mass in 2 RK4 substeps per tick.
-* compiled: :class:`quad_sim.batch.engine.BatchRun` flies the same
-  ``OfflineRun`` (its rows equal ``OfflineRun.run``'s float for float,
-  ``test_batch_engine.py``) in numba-compiled kernels: one vehicle, and
-  ``--vehicles N`` vehicles in one batch (the tuner's / Monte Carlo's case).
-  The flight's CPU time is the figure; building the ``OfflineRun`` objects
-  and packing them (Python, once per batch) and the first call's compile or
-  cache load are reported beside it.
-* sequential: the same ``N`` vehicles one after the other on the Python
-  engine (``run_many``), and the numpy floor at that batch size
+  variable mass in 2 RK4 substeps per tick. ``OfflineRun.run()`` is a batch
+  of one on the compiled engine; its figure includes copying the objects'
+  arrays and turning the rows into a ``Trajectory``.
+* compiled: :class:`quad_sim.engine.batch.BatchRun` flies the same
+  ``OfflineRun`` objects: one vehicle, and ``--vehicles N`` vehicles in one
+  batch (the tuner's / Monte Carlo's case). The flight's CPU time is the
+  figure; building the ``OfflineRun`` objects and packing them (Python,
+  once per batch) and the first call's compile or cache load are reported
+  beside it.
+* sequential: the same ``N`` vehicles one after the other
+  (``run_many``: one ``OfflineRun.run()`` each), and the numpy floor at that batch size
   (:func:`numpy_floor`): the cost of one numpy operation on ``N`` floats,
   which bounds what batching the vehicles as numpy arrays could reach (why
   the kernels are compiled).
@@ -84,7 +85,7 @@ def rotorpy_run() -> tuple[float, np.ndarray]:
 def engine_run(profile: cProfile.Profile | None = None) -> tuple[float, np.ndarray]:
     """(CPU s, final position m) of one offline-engine run of the experiment."""
     from quad_common.config import load_vehicle
-    from quad_sim.engine import OfflineRun
+    from quad_sim.engine.offline import OfflineRun
     from quad_sim.scenario import load_scenario
     vehicle = load_vehicle()
     run = OfflineRun(load_scenario('constant_mass', vehicle), 'fo_ib', duration_s=DURATION_S,
@@ -104,8 +105,8 @@ def compiled_runs(vehicles: int, repeats: int) -> dict:
     returns) and with the last row only.
     """
     from quad_common.config import load_vehicle
-    from quad_sim.batch.engine import BatchRun
-    from quad_sim.engine import OfflineRun
+    from quad_sim.engine.batch import BatchRun
+    from quad_sim.engine.offline import OfflineRun
     from quad_sim.scenario import load_scenario
     vehicle = load_vehicle()
     scenario = load_scenario('constant_mass', vehicle)
@@ -135,7 +136,7 @@ def compiled_runs(vehicles: int, repeats: int) -> dict:
 def batched_run(vehicles: int) -> tuple[float, np.ndarray]:
     """(CPU s, final positions (N, 3) m) of ``vehicles`` engine runs."""
     from quad_common.config import load_vehicle
-    from quad_sim.engine import run_many
+    from quad_sim.engine.offline import run_many
     from quad_sim.scenario import load_scenario
     vehicle = load_vehicle()
     scenario = load_scenario('constant_mass', vehicle)
@@ -200,7 +201,7 @@ def main(argv=None) -> int:
     print(f'{"":40s}{"steps/s":>12s}{"x rotorpy":>11s}   final position m')
     print(f'{"rotorpy Multirotor + SE3Control":40s}{rotorpy_rate:12.0f}'
           f'{1.0:11.2f}   {np.round(rp_final, 3)}')
-    print(f'{"offline engine (Python), 1 vehicle":40s}{result["engine_steps_per_s"]:12.0f}'
+    print(f'{"OfflineRun.run(), 1 vehicle":40s}{result["engine_steps_per_s"]:12.0f}'
           f'{result["ratio"]:11.2f}   {np.round(en_final, 3)}')
     batches = [1] + ([args.vehicles] if args.vehicles > 1 else [])
     compiled = {n: compiled_runs(n, args.repeats) for n in batches}
@@ -235,7 +236,7 @@ def main(argv=None) -> int:
         wall, finals = batched_run(args.vehicles)
         rate = args.vehicles * STEPS / wall
         result.update(sequential_vehicle_steps_per_s=rate)
-        print(f'{f"offline engine (Python), {args.vehicles} vehicles one by one":40s}'
+        print(f'{f"OfflineRun.run(), {args.vehicles} vehicles one by one":40s}'
               f'{rate:12.0f}{rate / rotorpy_rate:11.2f}   (vehicle-steps/s)')
     if args.vehicles:
         floor = numpy_floor(args.vehicles)

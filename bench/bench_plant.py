@@ -22,10 +22,10 @@ import time
 import timeit
 
 from quad_common.config import load_schedule, load_vehicle
-from quad_sim.batch.engine import BatchRun
-from quad_sim.engine import OfflineRun
+from quad_sim.engine.batch import BatchRun
+from quad_sim.engine.offline import OfflineRun
 from quad_sim.scenario import load_scenario
-from quad_sim.simulator import SimulatorCore
+from quad_sim.plant.simulator import SimulatorCore
 
 
 def _node_tick(core, command) -> None:

@@ -20,7 +20,7 @@ from pathlib import Path
 from quad_common.config import load_schedule, load_vehicle
 from quad_common.isolation import find_executable
 
-from quad_sim.engine import OfflineRun
+from quad_sim.engine.offline import OfflineRun
 from quad_sim.scenario import load_scenario
 
 

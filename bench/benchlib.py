@@ -3,6 +3,8 @@
 * :func:`machine_facts`: what ``docs/benchmarks.md`` says about the machine.
 * :func:`write_json`: a benchmark's ``--json`` output.
 * :func:`time_calls`: wrap a method so that each call's wall time is kept.
+* :func:`stage_step_costs`: microseconds per ``step()`` of each controller
+  stage, stepped as its node steps it on the inputs of a real flight.
 * :class:`ScenarioRun`: one ``run_scenario`` as a subprocess, sampling the
   resident memory (RSS) of every node process while it flies.
 * :func:`stream_audit`: per topic of a bag, messages recorded and the stamps
@@ -67,6 +69,65 @@ def time_calls(obj, attr: str, sink: list) -> None:
         sink.append(clock() - t0)
         return out
     setattr(obj, attr, wrapper)
+
+
+def stage_step_costs(controller_set: str, estimator: str = 'lyapunov',
+                     scenario_name: str = 'constant_mass', duration_s: float = 10.0) -> dict:
+    """Median us per ``step()`` of each stage of a set, and its number of calls.
+
+    The flight is flown first on the offline engine; a fresh set of the
+    stages is then stepped as the nodes step theirs on that flight's
+    odometry (the estimator and the position controller every 5th tick, the
+    attitude controller every tick, each on what the others computed), each
+    ``step`` timed. Only the public stage API is used, so the same code
+    measures any revision (``bench_versus.py``).
+    """
+    import statistics
+    from quad_common.config import load_vehicle
+    from quad_common.rotations import (euler_to_quaternion, quaternion_to_euler,
+                                       rotate_world_to_body, unit_quaternion)
+    from quad_sim.engine.offline import OfflineRun
+    from quad_sim.scenario import load_scenario
+    vehicle = load_vehicle()
+    scenario = load_scenario(scenario_name, vehicle)
+
+    def built() -> OfflineRun:
+        return OfflineRun(scenario, controller_set, duration_s=duration_s, estimator=estimator,
+                          vehicle=vehicle)
+
+    flown = built().run()
+    run = built()
+    attitude, position, mass = run.stages.attitude, run.stages.position, run.stages.estimator
+    schedule = run.schedule
+    samples = {'attitude': [], 'position': [], 'estimator': []}
+    time_calls(attitude, 'step', samples['attitude'])
+    time_calls(position, 'step', samples['position'])
+    if mass is not None:
+        time_calls(mass, 'step', samples['estimator'])
+    terms = mass_kg = attitude_sp = thrust_sp = None
+    for k in range(len(flown.time_s) - 1):
+        stamp_ns = k * schedule.tick_ns
+        raw = tuple(flown.quaternion_xyzw[k])
+        odometry = (tuple(flown.position_m[k]), unit_quaternion(raw, 'orientation'),
+                    rotate_world_to_body(raw, flown.velocity_m_s[k]),
+                    tuple(flown.body_rates_rad_s[k]))
+        if mass is not None and k % schedule.estimator_every_ticks == 0:
+            mass_kg = mass.step(stamp_ns, odometry, terms).mass_kg
+            attitude.set_hover_thrust(mass_kg * vehicle.gravity_m_s2)
+        if k % schedule.position_every_ticks == 0:
+            command = position.step(stamp_ns, odometry, mass_kg).command
+            rpy = command.attitude_setpoint_rpy_rad
+            decoded = unit_quaternion(euler_to_quaternion(*rpy), 'quaternion')
+            attitude_sp = (stamp_ns, quaternion_to_euler(*decoded))
+            thrust_sp = (stamp_ns, float(command.thrust_n))
+            z = command.altitude_terms
+            if z is not None:
+                terms = (stamp_ns, z.z8_m_s, z.bracket_z_m_s2, z.z7_m)
+        wrench = attitude.step(stamp_ns, odometry, attitude_sp, thrust_sp).wrench
+        if mass is not None:
+            mass.add_wrench(stamp_ns, wrench, odometry)
+    return {kind: {'median_us': statistics.median(v) * 1e6 if v else None, 'calls': len(v)}
+            for kind, v in samples.items()}
 
 
 def rss_mib(pid: int) -> Optional[float]:

@@ -73,7 +73,7 @@ def summary_rows(r: dict) -> list[tuple]:
     rotorpy = f'rotorpy {_f(e["rotorpy_steps_per_s"])}'
     rows.append(('compiled batch engine vs rotorpy, 1 vehicle (steps/s, CPU time)',
                  _f(e['compiled_steps_per_s']), rotorpy, f'{e["compiled_ratio"]:.0f}x', '>= 20x'))
-    rows.append(('offline engine (Python) vs rotorpy, 1 vehicle (steps/s, CPU time)',
+    rows.append(('OfflineRun.run() vs rotorpy, 1 vehicle (steps/s, CPU time, with set-up)',
                  _f(e['engine_steps_per_s']), rotorpy, f'{e["ratio"]:.1f}x', ''))
     if 'batch_vehicle_steps_per_s' in e:
         rows.append((f'compiled batch engine, {e["batch_vehicles"]} vehicles (vehicle-steps/s)',

@@ -12,7 +12,6 @@ import argparse
 import json
 import os
 import shutil
-import statistics
 import subprocess
 import sys
 import time
@@ -26,26 +25,15 @@ DURATION_S = 10.0
 
 def stage_costs(controller_set: str, estimator: str) -> dict:
     """Median us per step() of each stage in one 10 s constant_mass flight."""
-    from quad_common.config import load_vehicle
-    from quad_sim.engine import OfflineRun
-    from quad_sim.scenario import load_scenario
-    vehicle = load_vehicle()
-    run = OfflineRun(load_scenario('constant_mass', vehicle), controller_set,
-                     duration_s=DURATION_S, estimator=estimator, vehicle=vehicle)
-    samples = {'attitude': [], 'position': [], 'estimator': []}
-    benchlib.time_calls(run.stages.attitude, 'step', samples['attitude'])
-    benchlib.time_calls(run.stages.position, 'step', samples['position'])
-    if run.stages.estimator is not None:
-        benchlib.time_calls(run.stages.estimator, 'step', samples['estimator'])
-    run.run()
-    return {k: statistics.median(v) * 1e6 if v else None for k, v in samples.items()}
+    return {kind: r['median_us'] for kind, r in
+            benchlib.stage_step_costs(controller_set, estimator, duration_s=DURATION_S).items()}
 
 
 def engine_rates() -> dict:
     """Vehicle-steps per second of the offline engine and the batch (CPU time)."""
     from quad_common.config import load_schedule, load_vehicle
-    from quad_sim.batch.engine import BatchRun
-    from quad_sim.engine import OfflineRun
+    from quad_sim.engine.batch import BatchRun
+    from quad_sim.engine.offline import OfflineRun
     from quad_sim.scenario import load_scenario
     vehicle = load_vehicle()
     ticks = round(DURATION_S / load_schedule().tick_period_s)

@@ -113,3 +113,27 @@ def odometry_positions(bag_dir: Path, recover: bool = False):
         stamp_ns, odometry = odometry_from_bytes(message.data)
         rows.append((stamp_ns * 1e-9, *odometry[0]))
     return np.array(rows)
+
+
+def largest_engine_difference(bag_dir: Path, scenario_name: str, controller_set: str,
+                              duration_s: float) -> float:
+    """max |position - engine position| (m) over every /quad/odom of a lockstep run's bag.
+
+    The offline engine flies the same scenario, set and duration; the stamps
+    must be the engine's ticks, one message per tick.
+    """
+    import numpy as np
+
+    from quad_common.config import load_vehicle
+    from quad_common.conversions import odometry_from_msg, stamp_to_ns
+    from quad_sim.bag import open_bag
+    from quad_sim.engine.offline import OfflineRun
+    from quad_sim.scenario import load_scenario
+
+    trajectory = OfflineRun(load_scenario(scenario_name, load_vehicle()), controller_set,
+                            duration_s=duration_s).run()
+    recorded = [m.deserialize() for m in open_bag(bag_dir).messages(topics=['/quad/odom'])]
+    stamps_s = np.array([stamp_to_ns(msg.header.stamp) for msg in recorded]) * 1e-9
+    np.testing.assert_allclose(stamps_s, trajectory.time_s, rtol=0, atol=1e-12)
+    position = np.array([odometry_from_msg(msg)[0] for msg in recorded])
+    return float(np.abs(position - trajectory.position_m).max())

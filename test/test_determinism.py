@@ -12,10 +12,10 @@ from quad_common.config import load_vehicle
 from quad_common.conversions import odometry_from_msg, stamp_to_ns
 
 from quad_sim.bag import open_bag
-from quad_sim.engine import OfflineRun
+from quad_sim.engine.offline import OfflineRun
 from quad_sim.scenario import load_scenario
 
-from system_helpers import run_scenario
+from system_helpers import largest_engine_difference, run_scenario
 
 DURATION_S = 6.0
 #: airdrop: a mass step at 10 s would be outside 6 s; `rectangle` has a trajectory
@@ -60,3 +60,17 @@ def test_offline_engine_equals_the_lockstep_run(two_runs, controller_set):
     assert position[-1, 2] > 0.9
     sign = np.sign(np.sum(quaternion * trajectory.quaternion_xyzw, axis=1))[:, None]
     assert np.abs(quaternion - sign * trajectory.quaternion_xyzw).max() <= 1e-9
+
+
+#: The PID baseline over each scenario's first events (the fo_ib set's are
+#: test_scenarios.py's runs); its criteria are not the point here.
+PID_S = {'constant_mass': 6.0, 'airdrop': 12.0, 'spraying': 12.0, 'disturbance': 12.0,
+         'rectangle': 14.0, 'spiral': 10.0}
+
+
+@pytest.mark.parametrize('name', sorted(PID_S))
+def test_the_pid_baseline_flies_the_offline_engine_s_floats(name, tmp_path):
+    result = run_scenario(tmp_path, name, '--controller', 'pid', '--duration',
+                          str(PID_S[name]), '--no-report', '--no-fail-on-criteria')
+    assert result.returncode == 0, f'{result.stdout}\n{result.stderr}'
+    assert largest_engine_difference(tmp_path / 'bag', name, 'pid', PID_S[name]) <= 1e-9

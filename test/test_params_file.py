@@ -17,7 +17,7 @@ from quad_common.conversions import odometry_from_msg
 from quad_common.param_spec import load_node_parameters
 
 from quad_sim.bag import open_bag
-from quad_sim.engine import OfflineRun
+from quad_sim.engine.offline import OfflineRun
 from quad_sim.scenario import load_scenario
 from quad_sim.tuning.output import parameter_file_text
 

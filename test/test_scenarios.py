@@ -3,7 +3,8 @@
 Durations are shortened (the full ones are `make run`'s); each run must
 complete, record a bag whose message counts follow the configured rates, and
 meet the scenario's pass criteria in a report computed from that bag (exit 0:
-a run that fails them exits 3), printed with the verdict.
+a run that fails them exits 3), printed with the verdict, and fly the
+offline engine's floats.
 """
 
 import pytest
@@ -12,7 +13,7 @@ from quad_common.config import load_schedule
 
 from quad_sim.bag import open_bag
 
-from system_helpers import load_report, run_scenario
+from system_helpers import largest_engine_difference, load_report, run_scenario
 
 SCHEDULE = load_schedule()
 #: Simulated seconds per scenario: long enough to include its first events.
@@ -57,6 +58,8 @@ def test_scenario_completes_records_and_passes(name, tmp_path):
             f'{result.stdout[-3000:]}'
     assert counts['/quad/true_mass'] >= ticks // SCHEDULE.truth_every_ticks
     assert counts['/quad/setpoint/pose'] >= 1
+    # The nodes and the offline engine run the same kernels on the same schedule.
+    assert largest_engine_difference(tmp_path / 'bag', name, 'fo_ib', duration_s) <= 1e-9
 
     report = load_report(tmp_path)
     failed = [c for c in report['criteria'] if c['status'] == 'fail']

@@ -20,13 +20,13 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'quad_sim_node = quad_sim.node:main',
-            'scenario_player = quad_sim.player:main',
+            'quad_sim_node = quad_sim.nodes.sim_node:main',
+            'scenario_player = quad_sim.nodes.player:main',
             'run_scenario = quad_sim.orchestrator:main',
             'bag_info = quad_sim.bag.info:main',
-            'bag_report = quad_sim.report:main',
-            'bag_record = quad_sim.record:main',
-            'bag_replay = quad_sim.replay:main',
+            'bag_report = quad_sim.analysis.report:main',
+            'bag_record = quad_sim.nodes.recorder:main',
+            'bag_replay = quad_sim.nodes.replay:main',
             'tune_gains = quad_sim.tuning.cli:main',
             'quad_cmd = quad_sim.command:main',
         ],

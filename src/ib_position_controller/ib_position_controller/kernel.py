@@ -6,7 +6,7 @@ controller objects (:class:`~ib_position_controller.backstepping.IntegralBackste
 reference generator (:class:`~ib_position_controller.reference.ReferenceGenerator`),
 the stage the node and the offline engine run
 (:class:`~ib_position_controller.stage.PositionStage`) and the batch engine
-(``quad_sim.batch``). Python keeps what is not per-tick: the configuration
+(``quad_sim.engine``). Python keeps what is not per-tick: the configuration
 dataclasses and their validation, setpoint decoding and buffering, message
 conversion.
 

@@ -2,7 +2,7 @@
 
 Everything that estimates a mass calls these kernels: the node and the
 offline engine through :class:`~mass_estimator.stage.EstimatorStage`, the
-batch engine (``quad_sim.batch``) directly, and the thin Python views
+batch engine (``quad_sim.engine``) directly, and the thin Python views
 :class:`~mass_estimator.lyapunov.LyapunovMassEstimator`,
 :class:`~mass_estimator.hover_thrust_kf.HoverThrustKalmanFilter` and
 :class:`~mass_estimator.hover_thrust_kf.VerticalThrustAverager` that the

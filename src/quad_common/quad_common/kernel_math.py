@@ -2,7 +2,7 @@
 
 The compiled kernels (``fo_attitude_controller.kernel``,
 ``ib_position_controller.kernel``, ``mass_estimator.kernel`` and
-``quad_sim.batch``) mirror the node code float for float. Three functions
+``quad_sim.engine``) mirror the node code float for float. Three functions
 here are :mod:`quad_common.rotations`' own, compiled; the two rotations
 repeat the Python's float operations in its order (the Python passes
 sequences, which numba does not take as they are), and ``clip`` is the

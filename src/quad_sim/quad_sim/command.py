@@ -136,6 +136,7 @@ class Commander:
 
     def __init__(self, timeout_s: float, domain_id: Optional[int] = None):
         import rclpy
+        from rclpy.signals import SignalHandlerOptions
         from rclpy.executors import SingleThreadedExecutor
         from std_msgs.msg import String
         from quad_common.qos import LATCHED_QOS
@@ -143,7 +144,10 @@ class Commander:
         self.timeout_s = timeout_s
         self.context = rclpy.Context()
         # domain_id None: the environment's ROS_DOMAIN_ID, as every ROS tool.
-        rclpy.init(context=self.context, domain_id=domain_id)
+        # No rclpy signal handler: it would shut this context down on Ctrl-C while a
+        # spin takes a message (a RuntimeError); Ctrl-C is a KeyboardInterrupt here.
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('quad_cmd', namespace=topics.NAMESPACE,
                                       context=self.context, start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.context)

@@ -99,8 +99,8 @@ from quad_common.isolation import DomainLease, NodeProcess, start_node
 from quad_common.node_base import SUMMARY_MARKER
 from quad_common.summary import summary_line
 
-from quad_sim.engine import build_controller_set
-from quad_sim.metrics import FAIL, NOT_APPLICABLE, PASS
+from quad_sim.engine.offline import build_controller_set
+from quad_sim.analysis.metrics import FAIL, NOT_APPLICABLE, PASS
 from quad_sim.scenario import CONTROLLER_SETS, Scenario, load_scenario
 
 ESTIMATORS = ('lyapunov', 'kalman')
@@ -235,7 +235,7 @@ def controller_parameters(controller_set: str, scenario: Scenario, estimator: st
     from quad_common.config import load_yaml_file
     from quad_common.param_spec import load_node_parameters, resolve
 
-    from quad_sim.engine import COMMON_PARAMETERS
+    from quad_sim.engine.offline import COMMON_PARAMETERS
 
     validate_controller_set(controller_set, scenario, estimator)
     command_line = command_line or {}
@@ -615,6 +615,7 @@ class RunWatcher:
     def __init__(self, domain_id: int, heartbeats: dict[str, str], tick_ns: int,
                  lockstep: bool):
         import rclpy
+        from rclpy.signals import SignalHandlerOptions
         from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                                ReliabilityPolicy)
         from rosgraph_msgs.msg import Clock
@@ -622,7 +623,10 @@ class RunWatcher:
         self.tick_ns = tick_ns
         self.lockstep = lockstep
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
+        # No rclpy signal handler: it would shut this context down on Ctrl-C while a
+        # spin takes a message (a RuntimeError); Ctrl-C is a KeyboardInterrupt here.
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('run_scenario_watcher', namespace=topics.NAMESPACE,
                                       context=self.context)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
@@ -1090,7 +1094,7 @@ def conclude(scenario: Scenario, summary: dict[str, dict], out_dir: Path, no_rep
                      'checked)\n')
         stream.flush()
         return None
-    from quad_sim.report import report_bag
+    from quad_sim.analysis.report import report_bag
     report = report_bag(out_dir / 'bag', out_dir, scenario=scenario, missed_deadlines=missed)
     report['node_summaries'] = summary
     (out_dir / 'report.json').write_text(json.dumps(report, indent=2, allow_nan=False) + '\n',
@@ -1103,7 +1107,7 @@ def conclude(scenario: Scenario, summary: dict[str, dict], out_dir: Path, no_rep
 
 
 def _compare(reports: dict[str, dict], out_root: Path, stream) -> None:
-    from quad_sim.report import compare_reports, load_run, write_figures
+    from quad_sim.analysis.report import compare_reports, load_run, write_figures
     table = compare_reports(list(reports.values()), list(reports))
     comparison = out_root / 'comparison'
     comparison.mkdir(parents=True, exist_ok=True)

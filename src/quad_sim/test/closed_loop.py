@@ -1,7 +1,7 @@
 """Closed-loop harness for the test_closed_loop_* tests: pure cores on the pure plant.
 
 No ROS. One function, :func:`fly`, steps the controller cores on the
-nonlinear 6-DOF :class:`quad_sim.plant.Plant` on the lockstep schedule of
+nonlinear 6-DOF :class:`quad_sim.plant.model.Plant` on the lockstep schedule of
 DESIGN.md section 4, so that what these tests measure is what the ROS nodes
 would fly. At tick k (t_k = k * tick):
 
@@ -36,7 +36,7 @@ import numpy as np
 
 from quad_common.config import load_schedule, load_vehicle
 from quad_common.rotations import quaternion_to_euler
-from quad_sim.plant import Plant
+from quad_sim.plant.model import Plant
 
 from fo_attitude_controller.cascade import (FOCascadeAttitudeController,
                                             PIDCascadeAttitudeController)

@@ -29,8 +29,8 @@ from quad_common.qos import CLOCK_QOS, EVENT_QOS, STREAM_QOS
 from quad_common.isolation import RosTestHarness, find_executable, start_node
 
 from quad_sim.bag.reader import open_bag
-from quad_sim.record import (EVENT_TOPIC_NAMES, leading_stamp_ns, parse_topic_requests,
-                             stamp_log_time_ns, starts_with_stamp)
+from quad_sim.nodes.recorder import (EVENT_TOPIC_NAMES, leading_stamp_ns, parse_topic_requests,
+                                     stamp_log_time_ns, starts_with_stamp)
 
 TICK_NS = 2_000_000                 # 500 Hz
 T0_NS = 3_000_000_000               # first tick (non-zero: a zero stamp means "next tick")

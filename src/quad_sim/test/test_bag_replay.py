@@ -30,7 +30,7 @@ from quad_common.isolation import RosTestHarness, start_node
 
 from quad_sim.bag.reader import open_bag
 from quad_sim.bag.writer import BagWriter, OfferedQos
-from quad_sim.replay import Progress, Schedule, replay_qos
+from quad_sim.nodes.replay import Progress, Schedule, replay_qos
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 T = STORE.types

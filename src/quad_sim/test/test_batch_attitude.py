@@ -1,7 +1,8 @@
 """The attitude stage's compiled step on rows of a batch, with the inputs of real offline runs.
 
-Each recording flies an :class:`~quad_sim.engine.OfflineRun` with the stage's
-``step`` and ``set_hover_thrust`` logged. The stage's step *is*
+Each recording flies an :class:`~quad_sim.engine.OfflineRun` and reads the
+attitude stage's calls back from the rows (odometry, newest decoded
+setpoints, m-hat g at each estimator tick). The stage's step *is*
 :func:`fo_attitude_controller.stage.attitude_step` on its record, so what is
 checked here is what a batch adds: rows of different sizes (Grünwald-Letnikov
 memories) padded into one array fly as each stage alone, the watchdog on
@@ -22,7 +23,8 @@ from fo_attitude_controller.kernel import (STATUS_NON_FINITE_INPUT, STATUS_NON_F
                                            gl_capacity, stacked)
 from fo_attitude_controller.stage import attitude_step, set_hover_thrust
 from quad_common.config import load_vehicle
-from quad_sim.engine import OfflineRun
+from quad_common.rotations import rotate_world_to_body, unit_quaternion
+from quad_sim.engine.offline import OfflineRun
 from quad_sim.scenario import load_scenario
 
 # name -> (scenario, controller set, duration s, attitude_controller overrides)
@@ -44,27 +46,40 @@ CONFIGS = {
 
 @functools.lru_cache(maxsize=None)
 def recording(name):
-    """(copy of the stage before the run, [(kind, args, output)] of every call)."""
+    """(copy of the stage before the run, [(kind, args, output)] of every call in the flight).
+
+    The inputs are read back from the flown rows: each tick's odometry as the
+    node decodes it, the newest setpoints (stamped at the newest position
+    tick) and, at each estimator tick, the failsafe thrust m-hat g. The
+    outputs are a copy of the stage stepped alone on them, and equal the
+    wrench the flight held: the rows' calls are the flight's.
+    """
     scenario, controller_set, duration_s, overrides = CONFIGS[name]
     vehicle = load_vehicle()
     run = OfflineRun(load_scenario(scenario, vehicle), controller_set, duration_s=duration_s,
                      vehicle=vehicle, overrides={'attitude_controller': overrides})
-    stage = run.stages.attitude
-    before = copy.deepcopy(stage)
-    calls = []
-    step, set_hover = stage.step, stage.set_hover_thrust
-
-    def logged_step(*args):
-        out = step(*args)
-        calls.append(('step', args, out))
-        return out
-
-    def logged_set_hover_thrust(thrust_n):
-        set_hover(thrust_n)
-        calls.append(('hover', thrust_n, None))
-
-    stage.step, stage.set_hover_thrust = logged_step, logged_set_hover_thrust
-    run.run()
+    before = copy.deepcopy(run.stages.attitude)
+    flown = run.run()
+    schedule = run.schedule
+    position_every, estimator_every = (schedule.position_every_ticks,
+                                       schedule.estimator_every_ticks)
+    inputs = []
+    for k in range(len(flown.time_s) - 1):
+        stamp_ns = k * schedule.tick_ns
+        m_hat = flown.mass_estimate_kg[k]
+        if k % estimator_every == 0 and math.isfinite(m_hat):
+            inputs.append(('hover', m_hat * vehicle.gravity_m_s2, None))
+        raw = tuple(flown.quaternion_xyzw[k])
+        odometry = (tuple(flown.position_m[k]), unit_quaternion(raw, 'orientation'),
+                    rotate_world_to_body(raw, flown.velocity_m_s[k]),
+                    tuple(flown.body_rates_rad_s[k]))
+        sp_stamp_ns = (k // position_every) * position_every * schedule.tick_ns
+        inputs.append(('step', (stamp_ns, odometry,
+                                (sp_stamp_ns, tuple(flown.attitude_setpoint_rad[k])),
+                                (sp_stamp_ns, float(flown.thrust_setpoint_n[k]))), None))
+    calls = python_calls(copy.deepcopy(before), inputs)
+    held = [tuple(w) for w in flown.wrench[:-1]]
+    assert [out.wrench for kind, _, out in calls if kind == 'step'] == held
     return before, calls
 
 
@@ -194,7 +209,7 @@ def test_a_non_finite_state_returns_a_status(where):
 
 
 def test_a_vehicle_whose_attitude_state_is_not_finite_records_nan_rows():
-    from quad_sim.batch.engine import BatchRun
+    from quad_sim.engine.batch import BatchRun
 
     vehicle = load_vehicle()
     runs = [OfflineRun(load_scenario('constant_mass', vehicle), 'fo_ib', duration_s=0.5,

@@ -1,11 +1,11 @@
-"""The compiled batch engine flies exactly the offline engine's flights.
+"""The compiled engine flies each vehicle of a batch exactly as it flies it alone.
 
-Every recorded value of :class:`quad_sim.batch.engine.BatchRun` must equal
-(``==``, NaN where the reference has NaN) the row :class:`OfflineRun.run`
-records for the same scenario: whole paper scenarios with drops, a flow,
-disturbance forces and trajectories, both controller sets and both mass
-estimators, ideal motors and rotor lag, one vehicle at a time and mixed in one
-batch.
+Every recorded value of a mixed :class:`quad_sim.engine.batch.BatchRun`
+(scenarios with drops, flows, forces and trajectories, both controller
+sets, different gains, fractional methods and memory sizes) must equal
+(``==``, NaN where it has NaN) the row of that vehicle's own
+``OfflineRun.run()``, a batch of one. That the engine flies the lockstep ROS
+run's floats is ``test/test_determinism.py``'s.
 """
 
 import math
@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from quad_common.config import load_vehicle
-from quad_sim.batch.engine import ROW_WIDTH, BatchRun
-from quad_sim.engine import OfflineRun
+from quad_sim.engine.batch import ROW_WIDTH, BatchRun
+from quad_sim.engine.offline import OfflineRun
 from quad_sim.scenario import load_scenario
 
 
@@ -30,7 +30,8 @@ def reference_rows(trajectory) -> np.ndarray:
     t = trajectory
     return np.column_stack([t.position_m, t.velocity_m_s, t.quaternion_xyzw,
                             t.body_rates_rad_s, t.mass_kg, t.mass_estimate_kg, t.wrench,
-                            t.reference_m, t.disturbance_estimate_n])
+                            t.reference_m, t.disturbance_estimate_n, t.attitude_setpoint_rad,
+                            t.thrust_setpoint_n])
 
 
 def assert_same_flight(rows: np.ndarray, trajectory) -> None:
@@ -42,46 +43,10 @@ def assert_same_flight(rows: np.ndarray, trajectory) -> None:
                            f'{bad[0][1]}: {rows[tuple(bad[0])]!r} != {expected[tuple(bad[0])]!r}')
 
 
-@pytest.mark.parametrize('scenario_name, controller_set, estimator', [
-    ('constant_mass', 'fo_ib', 'lyapunov'),
-    ('airdrop', 'fo_ib', 'lyapunov'),         # six drops of 2.5 kg
-    ('spraying', 'fo_ib', 'lyapunov'),        # 16 kg sprayed over 90 s, the tank empties
-    ('disturbance', 'fo_ib', 'lyapunov'),     # force steps on x, y, z
-    ('spiral', 'fo_ib', 'lyapunov'),          # a trajectory setpoint
-    ('airdrop', 'fo_ib', 'kalman'),
-    ('constant_mass', 'pid', 'lyapunov'),
-    ('rectangle', 'pid', 'lyapunov'),         # a trajectory and drops
-])
-def test_whole_scenario_equals_the_offline_engine(vehicle, scenario_name, controller_set,
-                                                  estimator):
-    scenario = load_scenario(scenario_name, vehicle)
-    batch = BatchRun([OfflineRun(scenario, controller_set, estimator=estimator,
-                                 vehicle=vehicle)])
-    flown = batch.run()
-    reference = OfflineRun(scenario, controller_set, estimator=estimator,
-                           vehicle=vehicle).run()
-    np.testing.assert_array_equal(flown.time_s, reference.time_s)
-    assert_same_flight(flown.rows[0], reference)
-    as_offline = flown.trajectory(0)
-    for name in reference.__dataclass_fields__:
-        np.testing.assert_array_equal(getattr(as_offline, name), getattr(reference, name),
-                                      err_msg=name)
-
-
-@pytest.mark.parametrize('scenario_name, tau_s', [
-    ('constant_mass', 0.02),                  # take-off with lagged rotors
-    ('airdrop', 0.05),
-])
-def test_lagged_rotors_fly_the_offline_engine_s_flight(vehicle, scenario_name, tau_s):
-    lagged = replace(vehicle, motor_time_constant_s=tau_s).validate()
-    scenario = load_scenario(scenario_name, lagged)
-    flown = BatchRun([OfflineRun(scenario, 'fo_ib', vehicle=lagged)]).run()
-    assert_same_flight(flown.rows[0], OfflineRun(scenario, 'fo_ib', vehicle=lagged).run())
-
-
 def test_a_mixed_batch_flies_each_vehicle_as_alone(vehicle):
-    """Different scenarios, sets, gains, fractional methods and sizes in one batch."""
+    """Different scenarios, sets, gains, fractional methods, sizes and rotors in one batch."""
     duration_s = 14.0
+    lagged = replace(vehicle, motor_time_constant_s=0.05).validate()
     attitude = 'attitude_controller'
     specs = [
         ('airdrop', 'fo_ib', {}),
@@ -92,12 +57,15 @@ def test_a_mixed_batch_flies_each_vehicle_as_alone(vehicle):
                                                'fopid.fractional.gl_memory_s': 0.5}}),
         ('disturbance', 'pid', {}),
         ('rectangle', 'pid', {attitude: {'pid.roll_angle.kp': 60.0}}),
+        ('airdrop', 'fo_ib', {}, lagged),               # first-order rotor lag
+        ('airdrop', 'fo_ib', {'mass_estimator': {'method': 'kalman'}}),
     ]
 
     def runs():
-        return [OfflineRun(load_scenario(name, vehicle), controller_set, duration_s=duration_s,
-                           vehicle=vehicle, overrides=overrides)
-                for name, controller_set, overrides in specs]
+        return [OfflineRun(load_scenario(name, airframe[0] if airframe else vehicle),
+                           controller_set, duration_s=duration_s,
+                           vehicle=airframe[0] if airframe else vehicle, overrides=overrides)
+                for name, controller_set, overrides, *airframe in specs]
 
     batch = BatchRun(runs())
     flown = batch.run()
@@ -116,7 +84,8 @@ def test_runs_repeat_and_leave_their_objects_untouched(vehicle):
     first, second = batch.run(), batch.run()
     np.testing.assert_array_equal(first.rows, second.rows)
     np.testing.assert_array_equal(first.rows[0], first.rows[1])
-    # The OfflineRun was only packed: it still flies its own, identical flight.
+    # The OfflineRun was only copied: it still flies its own, identical flight, again.
+    assert_same_flight(first.rows[0], run.run())
     assert_same_flight(first.rows[0], run.run())
 
 

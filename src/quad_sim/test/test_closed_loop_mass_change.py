@@ -42,7 +42,7 @@ import pytest
 
 import closed_loop as cl
 from ib_position_controller.reference import PositionReference
-from quad_sim.payload import FlowProfile
+from quad_sim.plant.payload import FlowProfile
 from quad_sim.scenario import sin2_flow_points
 
 REFERENCE = PositionReference.hold((1.0, 1.0, 1.0))

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from quad_common.config import load_vehicle
-from quad_sim.dynamics import (DynamicsInputError, DynamicsParams, euler_zyx_from_quaternion,
-                               euler_zyx_from_rotation_matrix, quaternion_from_euler_zyx,
-                               quaternion_from_rotation_matrix, rk4_integrate, rk4_step,
-                               rotate_world_to_body, rotation_matrix_from_euler_zyx,
-                               rotation_matrix_from_quaternion, state_derivative)
-from quad_sim.mixer import Mixer
+from quad_sim.plant.dynamics import (DynamicsInputError, DynamicsParams, euler_zyx_from_quaternion,
+                                     euler_zyx_from_rotation_matrix, quaternion_from_euler_zyx,
+                                     quaternion_from_rotation_matrix, rk4_integrate, rk4_step,
+                                     rotate_world_to_body, rotation_matrix_from_euler_zyx,
+                                     rotation_matrix_from_quaternion, state_derivative)
+from quad_sim.plant.mixer import Mixer
 
 
 @pytest.fixture(scope='module')

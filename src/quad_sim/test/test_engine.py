@@ -3,7 +3,7 @@
 import numpy as np
 
 from quad_common.config import load_vehicle
-from quad_sim.engine import OfflineRun, run_many
+from quad_sim.engine.offline import OfflineRun, run_many
 from quad_sim.scenario import load_scenario
 
 

@@ -8,8 +8,8 @@ import pytest
 from quad_common.config import load_schedule, load_vehicle
 from quad_common.rotations import euler_to_quaternion, quaternion_to_euler
 
-from quad_sim.failsafe import FailsafeParamsError, LandingFailsafe, LandingParams
-from quad_sim.plant import Plant
+from quad_sim.plant.failsafe import FailsafeParamsError, LandingFailsafe, LandingParams
+from quad_sim.plant.model import Plant
 
 VEHICLE = load_vehicle()
 SCHEDULE = load_schedule()

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from quad_sim import metrics
-from quad_sim.metrics import (FlowProfile, MetricsInputError, PoseReference, RunSignals, Series,
-                              TrajectoryReference)
+from quad_sim.analysis import metrics
+from quad_sim.analysis.metrics import (FlowProfile, MetricsInputError, PoseReference,
+                                       RunSignals, Series, TrajectoryReference)
 from quad_sim.scenario import sin2_flow_points
 
 DT_ODOM = 0.002

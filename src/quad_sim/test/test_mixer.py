@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from quad_common.config import load_vehicle
-from quad_sim.mixer import Mixer, MixerParamsError, WrenchCommandError, mixer_matrix
+from quad_sim.plant.mixer import Mixer, MixerParamsError, WrenchCommandError, mixer_matrix
 
 
 @pytest.fixture(scope='module')

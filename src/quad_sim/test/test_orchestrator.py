@@ -21,7 +21,7 @@ from quad_common.config import ConfigError, config_dir, load_schedule, load_vehi
 from quad_common.param_spec import load_node_parameters
 from quad_common.summary import summary_line
 from quad_sim import orchestrator
-from quad_sim.engine import build_controller_set
+from quad_sim.engine.offline import build_controller_set
 from quad_sim.orchestrator import (Progress, controller_parameters, command_line_parameters,
                                    safety_warnings)
 from quad_sim.scenario import load_scenario

@@ -1,6 +1,6 @@
 """Variable mass: exact flow integral, tank empty, airdrop, input checks.
 
-The payload is the plant's (:class:`~quad_sim.plant.Plant` resting on the
+The payload is the plant's (:class:`~quad_sim.plant.model.Plant` resting on the
 ground, 9 kg airframe, 16 kg capacity), stepped by its compiled kernel.
 """
 
@@ -11,9 +11,9 @@ import pytest
 from scipy.integrate import quad
 
 from quad_common.config import load_vehicle
-from quad_sim.payload import (DropError, FlowProfile, FlowProfileError, PayloadError,
-                              PayloadMassError)
-from quad_sim.plant import Plant
+from quad_sim.plant.payload import (DropError, FlowProfile, FlowProfileError, PayloadError,
+                                    PayloadMassError)
+from quad_sim.plant.model import Plant
 
 VEHICLE = load_vehicle()
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from quad_common.config import load_vehicle
-from quad_sim.dynamics import quaternion_from_euler_zyx
-from quad_sim.mixer import WrenchCommandError
-from quad_sim.payload import DropError, FlowProfile, FlowProfileError
-from quad_sim.plant import ContactKind, Plant, PlantInputError, PlantState
+from quad_sim.plant.dynamics import quaternion_from_euler_zyx
+from quad_sim.plant.mixer import WrenchCommandError
+from quad_sim.plant.payload import DropError, FlowProfile, FlowProfileError
+from quad_sim.plant.model import ContactKind, Plant, PlantInputError, PlantState
 
 
 @pytest.fixture(scope='module')

@@ -1,6 +1,6 @@
 """The plant's compiled kernel: compiled equals plain Python, statuses instead of exceptions.
 
-The physics are asserted through :class:`~quad_sim.plant.Plant` in
+The physics are asserted through :class:`~quad_sim.plant.model.Plant` in
 ``test_plant.py``, ``test_dynamics.py`` and ``test_payload.py``; here: the
 same flight with ``NUMBA_DISABLE_JIT=1``, what the kernels return on bad
 values, the batch's event path and a timing printout.
@@ -15,13 +15,13 @@ import pytest
 
 from quad_common.config import load_schedule, load_vehicle
 from quad_common.jit_testing import call_both_ways, largest_difference
-from quad_sim import plant_kernel as pk
-from quad_sim.batch.engine import BatchRun
-from quad_sim.engine import OfflineRun
-from quad_sim.payload import FlowProfile
-from quad_sim.plant import Plant, PlantDivergedError
+from quad_sim.plant import kernel as pk
+from quad_sim.engine.batch import BatchRun
+from quad_sim.engine.offline import OfflineRun
+from quad_sim.plant.payload import FlowProfile
+from quad_sim.plant.model import Plant, PlantDivergedError
 from quad_sim.scenario import load_scenario
-from quad_sim.simulator import DisturbanceForce, PayloadDrop, PayloadFlow, SimulatorCore
+from quad_sim.plant.simulator import DisturbanceForce, PayloadDrop, PayloadFlow, SimulatorCore
 
 VEHICLE = load_vehicle()
 SCHEDULE = load_schedule()

@@ -37,9 +37,9 @@ from quad_common import topics
 from quad_common.conversions import (clock_msg, inertia_msg, ns_to_stamp, odometry_msg,
                                      quaternion_msg, vector3_msg, wrench_msg)
 from quad_common.rotations import euler_to_quaternion
-from quad_sim import report as report_mod
+from quad_sim.analysis import report as report_mod
 from quad_sim.bag.writer import BagWriter
-from quad_sim.report import compare_reports, load_run, main, report_bag
+from quad_sim.analysis.report import compare_reports, load_run, main, report_bag
 
 T_END_S = 20.0
 T_DROP_S = 8.0
@@ -504,7 +504,7 @@ def test_identical_labels_are_made_unique_from_the_directory_names(bags, tmp_pat
 
 # -- bad input ---------------------------------------------------------------------------
 def _run_cli(*args):
-    return subprocess.run([sys.executable, '-m', 'quad_sim.report', *map(str, args)],
+    return subprocess.run([sys.executable, '-m', 'quad_sim.analysis.report', *map(str, args)],
                           capture_output=True, text=True, timeout=120)
 
 
@@ -544,7 +544,7 @@ def test_bag_scenario_that_cannot_be_loaded_is_a_note_not_an_error(tmp_path):
 
 def test_metrics_module_is_pure():
     """The math imports neither rclpy nor messages nor the bag reader (DESIGN.md section 1)."""
-    code = ('import sys, quad_sim.metrics; '
+    code = ('import sys, quad_sim.analysis.metrics; '
             'print(sorted(m for m in sys.modules if m.startswith(("rclpy", "quad_sim.bag")) '
             'or m.endswith("_msgs")))')
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,

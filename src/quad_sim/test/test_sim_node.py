@@ -21,7 +21,7 @@ from quad_common.qos import EVENT_QOS, STREAM_QOS
 from quad_common.rotations import quaternion_to_euler, rotate_world_to_body
 from quad_common.isolation import RosTestHarness, start_node
 
-from quad_sim.simulator import SimulatorCore
+from quad_sim.plant.simulator import SimulatorCore
 
 VEHICLE = load_vehicle()
 SCHEDULE = load_schedule()

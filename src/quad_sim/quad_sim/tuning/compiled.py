@@ -10,7 +10,7 @@ thrust ``m g / (cos(phi) cos(theta))`` of the measured attitude; the
 experiment's constant body moment added to the torque command. The
 stage's own compiled step (:func:`fo_attitude_controller.stage.attitude_step`,
 on a copy of its record) runs here, and the plant in
-:mod:`quad_sim.plant_kernel`, the Python plant's own, so
+:mod:`quad_sim.plant.kernel`, the Python plant's own, so
 the trajectories are the scalar reference's; only the ITAE sum's order
 differs (a running trapezoid here, ``numpy.trapezoid`` there: ~1e-16).
 """
@@ -27,8 +27,8 @@ from fo_attitude_controller.kernel import stacked as stacked_attitudes
 from fo_attitude_controller.stage import attitude_step
 from quad_common.kernel_math import quaternion_to_euler
 
-from quad_sim import plant_kernel
-from quad_sim.plant import Plant, batch_records
+from quad_sim.plant import kernel as plant_kernel
+from quad_sim.plant.model import Plant, batch_records
 
 #: Columns of :func:`simulate`'s result, per candidate and experiment.
 (T_ITAE, T_DIVERGED, T_LAST_GOOD_S, T_ROTOR_SATURATION_S, T_TORQUE_LIMIT_S, T_BAND_EXCESS,

@@ -102,7 +102,7 @@ class PositionStepConfig:
 
     Each candidate flies the scenario with the whole controller set,
     position controller and estimator included; the population flies as one
-    compiled batch (:mod:`quad_sim.batch`). Off by default (the shipped gains
+    compiled batch (:mod:`quad_sim.engine`). Off by default (the shipped gains
     were tuned without it); ``weight`` times the ITAE of the position-error
     norm (m s^2) is added to the cost.
     """

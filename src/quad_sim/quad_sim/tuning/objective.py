@@ -17,7 +17,7 @@ experiment's payload, on the 500 Hz schedule of DESIGN.md section 4:
   steps decides;
 * optionally (``position_step``) a scenario with the whole controller set on
   the offline engine: the population in one compiled batch
-  (:mod:`quad_sim.batch`), the same flights as the Python engine's.
+  (:mod:`quad_sim.engine`), the same flights as the Python engine's.
 
 The collective thrust is ``m g / (cos(phi) cos(theta))`` of the measured
 attitude, as in ``test_closed_loop_attitude.py``. Every experiment is flown
@@ -36,7 +36,7 @@ position term.
 code (:mod:`.compiled`: the attitude stage's and the plant's numba kernels);
 :func:`evaluate_scalar` flies the same experiments one candidate at a time
 with the scalar controller the node builds (``build_attitude_stage`` ->
-``AttitudeStage``) on the full 6-DOF :class:`~quad_sim.plant.Plant`. The
+``AttitudeStage``) on the full 6-DOF :class:`~quad_sim.plant.model.Plant`. The
 trajectories agree bit for bit, the ITAE (summed in another order) to
 ~1e-15 (``test_tuning_objective.py``).
 """
@@ -58,8 +58,8 @@ from quad_common.rotations import quaternion_to_euler, unit_quaternion
 from fo_attitude_controller.cascade import wrap_angle_rad
 from fo_attitude_controller.parameters import PARAMETERS, attitude_stage_of, build_attitude_stage
 
-from quad_sim.metrics import itae as itae_trapezoid
-from quad_sim.plant import Plant
+from quad_sim.analysis.metrics import itae as itae_trapezoid
+from quad_sim.plant.model import Plant
 from quad_sim.tuning.compiled import T_DIVERGED, TERMS, first_tick_at, hover_plant, simulate
 from quad_sim.tuning.config import (AXES, CONTROLLER_SET, ExperimentConfig, PenaltyConfig,
                                     TuningConfig, TuningSpace)
@@ -361,7 +361,7 @@ class AttitudeObjective:
     # -- optional full closed loop ------------------------------------------------
     def _position_run(self, x):
         """The ``position_step`` scenario's OfflineRun with candidate ``x``'s attitude gains."""
-        from quad_sim.engine import OfflineRun
+        from quad_sim.engine.offline import OfflineRun
         from quad_sim.scenario import load_scenario
 
         cfg = self.experiment.position_step
@@ -384,11 +384,11 @@ class AttitudeObjective:
     def position_itaes(self, x: np.ndarray) -> np.ndarray:
         """:meth:`position_itae` of every candidate of ``x`` (n, d), one compiled batch.
 
-        :class:`~quad_sim.batch.engine.BatchRun` flies the same OfflineRuns
+        :class:`~quad_sim.engine.batch.BatchRun` flies the same OfflineRuns
         float for float; a vehicle it cannot fly (rotor lag) is flown on the
         Python engine instead, with the same result.
         """
-        from quad_sim.batch.engine import BatchRun
+        from quad_sim.engine.batch import BatchRun
 
         runs = [self._position_run(xi) for xi in x]
         try:
@@ -412,10 +412,10 @@ def evaluate_scalar(objective: AttitudeObjective, x) -> Evaluation:
 
     The reference the batched objective must reproduce: per experiment a
     fresh ``AttitudeStage`` from ``build_attitude_stage`` (the node's code
-    path) and a 6-DOF :class:`~quad_sim.plant.Plant` airborne at hover
+    path) and a 6-DOF :class:`~quad_sim.plant.model.Plant` airborne at hover
     (1000 m up, so that no experiment can reach the ground), stepped on the
     schedule; odometry decoded as the node decodes it; ITAE by
-    :func:`quad_sim.metrics.itae`.
+    :func:`quad_sim.analysis.metrics.itae`.
 
     Raises
     ------

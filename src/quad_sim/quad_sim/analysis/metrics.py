@@ -1,6 +1,6 @@
 """Flight-test metrics of one run, from recorded signals (pure: numpy in, numbers out).
 
-The report tool (:mod:`quad_sim.report`) reads a bag into a
+The report tool (:mod:`quad_sim.analysis.report`) reads a bag into a
 :class:`RunSignals` and calls :func:`analyse_run`; every building block is
 also usable on its own. No rclpy, no messages, no files.
 

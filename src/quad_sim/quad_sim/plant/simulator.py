@@ -27,9 +27,9 @@ import numpy as np
 from quad_common.config import Schedule, VehicleParams
 from quad_common.lockstep import EventQueue
 
-from quad_sim import plant_kernel
-from quad_sim.payload import FlowProfile, flow_event
-from quad_sim.plant import Plant
+from quad_sim.plant import kernel as plant_kernel
+from quad_sim.plant.payload import FlowProfile, flow_event
+from quad_sim.plant.model import Plant
 
 
 class EventError(ValueError):
@@ -166,7 +166,7 @@ class SimulatorCore:
         None with ``report=False``, which skips building it: the offline
         engine's hot path, same trajectory). One compiled call holds the
         command and integrates the substeps. Raises
-        :class:`~quad_sim.plant.PlantDivergedError` if the state is no longer
+        :class:`~quad_sim.plant.model.PlantDivergedError` if the state is no longer
         finite (the physics cannot go on).
         """
         saturation = None

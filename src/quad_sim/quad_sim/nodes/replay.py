@@ -77,15 +77,15 @@ from quad_common.qos import CLOCK_QOS
 from quad_common.topics import CLOCK
 
 from quad_sim.bag.reader import (
-    Bag,
-    BagCorruptError,
-    BagMessage,
-    TopicInfo,
-    UnknownMessageTypeError,
-    UnsupportedBagError,
-    get_message_class,
-    open_bag,
-)
+                                 Bag,
+                                 BagCorruptError,
+                                 BagMessage,
+                                 TopicInfo,
+                                 UnknownMessageTypeError,
+                                 UnsupportedBagError,
+                                 get_message_class,
+                                 open_bag,
+                                 )
 from quad_sim.bag.writer import OfferedQos
 
 NODE_NAME = 'bag_player'

@@ -1,6 +1,6 @@
 """The plant's per-tick math, compiled: the one implementation everything flies.
 
-:class:`quad_sim.plant.Plant` (so :class:`~quad_sim.simulator.SimulatorCore`,
+:class:`quad_sim.plant.model.Plant` (so :class:`~quad_sim.plant.simulator.SimulatorCore`,
 the simulator node and :class:`~quad_sim.engine.OfflineRun`), the batch engine
 and the tuner all step a plant through these functions. A plant is one row
 of a structured array of dtype :data:`PLANT` (a single plant holds a length-1
@@ -10,7 +10,7 @@ compiled code. Nothing here raises: a function that meets a non-finite value
 returns a nonzero status (the ``STATUS_*`` constants).
 
 What is integrated (paper Eq. 1-10, the full nonlinear model; see
-:mod:`quad_sim.dynamics` for the frames and conventions):
+:mod:`quad_sim.plant.dynamics` for the frames and conventions):
 
 * translation, world ENU, Eq. (2)-(3): ``m v_dot = R e3 U1 - Kd v + F_ext - m g e3``;
 * rotation, base_link FLU, Eq. (5), (8):
@@ -20,7 +20,7 @@ What is integrated (paper Eq. 1-10, the full nonlinear model; see
 * rotor speeds: first-order lag ``O_dot = (O_cmd - O) / tau`` (``lagged``),
   or ideal motors (the rotor speeds are the command);
 * the mixer of Eq. (9) (inverse and per-rotor clip of the squared speeds to
-  the rotor-speed limits), see :mod:`quad_sim.mixer`;
+  the rotor-speed limits), see :mod:`quad_sim.plant.mixer`;
 * classic RK4 with the mass evaluated at t, t + dt/2 and t + dt, so that a
   flowing payload is integrated to 4th order;
 * the payload: airdrops at once, and the exact integral of a piecewise-linear
@@ -336,7 +336,7 @@ def derivative(plants, i, out):
 @njit(cache=True)
 def fly_free(plants, i, n_steps):
     """``n_steps`` RK4 substeps of ``dt_s`` with the held inputs and the mass now;
-    no ground contact, no clock (the bare integrator of :mod:`quad_sim.dynamics`)."""
+    no ground contact, no clock (the bare integrator of :mod:`quad_sim.plant.dynamics`)."""
     p = plants[i].params
     s = plants[i].state
     m = s.mass_kg

@@ -1,24 +1,27 @@
-"""The offline engine for a batch of vehicles, compiled. Pure.
+"""The offline engine, compiled: a batch of vehicles, or one. Pure.
 
 :class:`BatchRun` flies the closed loops of several
-:class:`~quad_sim.engine.OfflineRun` objects in one numba loop: the same
-objects are built (so a vehicle's configuration, gains and scenario come
-from the same files and ``build_*`` functions as the nodes'), packed into
-arrays by the kernels of this package, and stepped on the schedule of
-:meth:`quad_sim.engine.OfflineRun.run` (DESIGN.md section 4):
+:class:`~quad_sim.engine.OfflineRun` objects in one numba loop; one
+``OfflineRun.run()`` is a batch of one. The objects are built as the nodes
+build theirs (a vehicle's configuration, gains and scenario come from the
+same files and ``build_*`` functions), and each vehicle's arrays are copies
+of its objects' own (the plant's record and queued events, each stage's
+record), stepped by the very kernels the objects step, on the nodes'
+schedule (DESIGN.md section 4):
 
 1. the simulator applies the events due at t_k; odometry_k;
 2. every ``estimator_every`` ticks the estimator computes m-hat_k from the
    position controller's altitude terms of its previous tick, and the
    attitude stage's failsafe thrust becomes m-hat_k g;
 3. every ``position_every`` ticks the position controller computes its
-   setpoints from odometry_k and m-hat_k;
+   setpoints from odometry_k and m-hat_k; the attitude controller decodes
+   them as its node decodes the message;
 4. the attitude controller computes the wrench;
 5. the simulator holds it and integrates to t_k+1.
 
-The rows it records equal :meth:`OfflineRun.run`'s float for float
-(``test_batch_engine.py``): the batch is a faster way to run the same
-flights, not a second model.
+The vehicles of a batch are independent: a mixed batch flies each as alone
+(``test_batch_engine.py``), and the lockstep ROS run flies the same floats
+(``test/test_determinism.py``).
 """
 
 from __future__ import annotations
@@ -36,24 +39,27 @@ from mass_estimator import kernel as estimator_kernel
 from quad_common import rotations
 from quad_common.kernel_math import euler_to_quaternion, quaternion_to_euler
 
-from quad_sim import plant_kernel
-from quad_sim.engine import OfflineRun, Trajectory
-from quad_sim.plant import batch_records
+from quad_sim.plant import kernel as plant_kernel
+from quad_sim.plant.dynamics import BODY_RATES, POSITION, QUATERNION, VELOCITY
+from quad_sim.engine.offline import OfflineRun, Trajectory
+from quad_sim.plant.model import batch_records
 
-#: Columns of a recorded row (:attr:`BatchTrajectory.rows`).
-ROW_POSITION = slice(0, 3)
-ROW_VELOCITY = slice(3, 6)
-ROW_QUATERNION = slice(6, 10)
-ROW_BODY_RATES = slice(10, 13)
+#: Columns of a recorded row (:attr:`BatchTrajectory.rows`): the plant state's
+#: first 13 values in their layout (:mod:`quad_sim.plant.dynamics`), then the rest.
+ROW_POSITION, ROW_VELOCITY, ROW_QUATERNION, ROW_BODY_RATES = (POSITION, VELOCITY, QUATERNION,
+                                                              BODY_RATES)
 ROW_MASS = 13
 ROW_MASS_ESTIMATE = 14
 ROW_WRENCH = slice(15, 19)
 ROW_REFERENCE = slice(19, 22)
 ROW_DISTURBANCE_ESTIMATE = slice(22, 25)
-ROW_WIDTH = 25
+ROW_ATTITUDE_SETPOINT = slice(25, 28)
+ROW_THRUST_SETPOINT = 28
+ROW_WIDTH = 29
 # The first columns, as numba takes them (a slice object is not a compile-time constant).
-_WRENCH, _REFERENCE, _DISTURBANCE_ESTIMATE = (ROW_WRENCH.start, ROW_REFERENCE.start,
-                                               ROW_DISTURBANCE_ESTIMATE.start)
+_WRENCH, _REFERENCE, _DISTURBANCE_ESTIMATE, _ATTITUDE_SETPOINT = (
+    ROW_WRENCH.start, ROW_REFERENCE.start, ROW_DISTURBANCE_ESTIMATE.start,
+    ROW_ATTITUDE_SETPOINT.start)
 _POSITION, _VELOCITY, _QUATERNION, _BODY_RATES = (ROW_POSITION.start, ROW_VELOCITY.start,
                                                   ROW_QUATERNION.start, ROW_BODY_RATES.start)
 
@@ -69,8 +75,10 @@ class BatchTrajectory(NamedTuple):
         Per vehicle and tick: position m, velocity m/s (world), quaternion
         xyzw, body rates rad/s, true mass kg, newest m-hat kg (NaN before the
         first and for ``pid``), wrench held over the tick (U1 N, U2..U4 N m),
-        newest position reference m, newest D-hat N: the columns
-        of :class:`quad_sim.engine.Trajectory`, see the ``ROW_*`` constants.
+        newest position reference m, newest D-hat N, newest attitude setpoint rad
+        and thrust setpoint N as the attitude controller decoded them (NaN
+        before the first): the columns of :class:`quad_sim.engine.Trajectory`,
+        see the ``ROW_*`` constants.
     """
 
     time_s: np.ndarray
@@ -108,7 +116,8 @@ class BatchTrajectory(NamedTuple):
         return Trajectory(self.time_s, rows[:, ROW_POSITION], rows[:, ROW_VELOCITY], quaternion,
                           euler.reshape(-1, 3), rows[:, ROW_BODY_RATES], rows[:, ROW_MASS],
                           rows[:, ROW_MASS_ESTIMATE], rows[:, ROW_WRENCH],
-                          rows[:, ROW_REFERENCE], rows[:, ROW_DISTURBANCE_ESTIMATE])
+                          rows[:, ROW_REFERENCE], rows[:, ROW_DISTURBANCE_ESTIMATE],
+                          rows[:, ROW_ATTITUDE_SETPOINT], rows[:, ROW_THRUST_SETPOINT])
 
 
 class BatchRun:
@@ -122,9 +131,6 @@ class BatchRun:
 
     Raises
     ------
-    NotImplementedError
-        A run uses something the kernels do not mirror (their ``pack_*``
-        say what).
     ValueError
         The runs do not share one schedule and duration.
     """
@@ -161,7 +167,7 @@ class BatchRun:
         _fly(*arrays, rows, self.last_tick, schedule.tick_ns,
              schedule.position_every_ticks, schedule.estimator_every_ticks,
              self._gravity_m_s2, record)
-        # As OfflineRun stamps its rows: the integer stamp in ns, times 1e-9.
+        # The integer stamp in ns, times 1e-9 (as a node reads its stamp).
         stamps_ns = np.arange(ticks, dtype=np.int64) * schedule.tick_ns if record else \
             np.array([self.last_tick * schedule.tick_ns], dtype=np.int64)
         times = stamps_ns * 1e-9
@@ -222,7 +228,7 @@ def _decoded_attitude_setpoint(roll_rad, pitch_rad, yaw_rad):
 
 
 @numba.njit(cache=True)
-def _record(row, plants, i, mass_estimate, wrench, reference, d_hat):
+def _record(row, plants, i, mass_estimate, wrench, reference, d_hat, setpoint):
     s = plants[i].state
     for c in range(3):
         row[_POSITION + c] = s.position[c]
@@ -237,6 +243,8 @@ def _record(row, plants, i, mass_estimate, wrench, reference, d_hat):
     for c in range(3):
         row[_REFERENCE + c] = reference[c]
         row[_DISTURBANCE_ESTIMATE + c] = d_hat[c]
+        row[_ATTITUDE_SETPOINT + c] = setpoint[c]
+    row[ROW_THRUST_SETPOINT] = setpoint[3]
 
 
 @numba.njit(cache=True)
@@ -252,22 +260,24 @@ def _failed(rows, i, tick, record):
 def _fly(plants, events, attitudes, position, knots, setpoints, points, estimators,
          has_estimator, rows, last_tick, tick_ns, position_every, estimator_every,
          gravity_m_s2, record):
-    """Every vehicle's whole flight, the loop of ``OfflineRun.run`` (see the module doc).
+    """Every vehicle's whole flight, on the nodes' schedule (see the module doc).
 
     The vehicles are independent, so each flies all its ticks before the next
-    (its rows stay in cache). A vehicle whose estimator refuses a step records
-    NaN rows from that tick on.
+    (its rows stay in cache). A vehicle whose plant or a stage refuses a step
+    records NaN rows from that tick on.
     """
     odom = np.empty(13)
     wrench = np.empty(4)
     reference = np.empty(3)
     d_hat = np.empty(3)
+    setpoint = np.empty(4)          # the decoded roll, pitch, yaw (rad) and U1 (N)
     for i in range(plants.shape[0]):
         vehicle_events, cursor = events[i], 0
         out = position[i].out
         wrench[:] = 0.0
         reference[:] = np.nan
         d_hat[:] = 0.0
+        setpoint[:] = np.nan
         has_mass, mass_estimate = False, np.nan
         has_sp, sp_stamp, sp_roll, sp_pitch, sp_yaw = False, 0, 0.0, 0.0, 0.0
         thrust_sp = 0.0
@@ -280,7 +290,7 @@ def _fly(plants, events, attitudes, position, knots, setpoints, points, estimato
                 break
             if tick == last_tick:
                 _record(rows[i, tick if record else 0], plants, i, mass_estimate, wrench,
-                        reference, d_hat)
+                        reference, d_hat, setpoint)
                 break
             if has_estimator[i] and tick % estimator_every == 0:
                 if estimator_kernel.estimator_step(estimators, i, stamp_ns, odom, has_terms,
@@ -302,6 +312,8 @@ def _fly(plants, events, attitudes, position, knots, setpoints, points, estimato
                 sp_roll, sp_pitch, sp_yaw = _decoded_attitude_setpoint(
                     out.roll_rad, out.pitch_rad, out.yaw_rad)
                 thrust_sp = out.thrust_n
+                setpoint[0], setpoint[1], setpoint[2], setpoint[3] = (sp_roll, sp_pitch, sp_yaw,
+                                                                      thrust_sp)
                 if out.has_terms:
                     has_terms, terms_stamp = True, stamp_ns
                     z8 = out.z8_m_s
@@ -324,7 +336,8 @@ def _fly(plants, events, attitudes, position, knots, setpoints, points, estimato
                 _failed(rows, i, tick, record)
                 break
             if record:
-                _record(rows[i, tick], plants, i, mass_estimate, wrench, reference, d_hat)
+                _record(rows[i, tick], plants, i, mass_estimate, wrench, reference, d_hat,
+                        setpoint)
             if plant_kernel.end_tick(plants, i, wrench[0], wrench[1], wrench[2],
                                      wrench[3]) < 0:
                 _failed(rows, i, tick + 1, record)      # diverged or a NaN wrench

@@ -4,7 +4,7 @@ Pure module (no ROS). Total mass ``m(t) = airframe + payload(t)``; the
 payload never goes below 0, so the mass never goes below the airframe mass
 (9 kg for the paper's vehicle).
 
-* Airdrop: ``m`` kg leave at once (:meth:`quad_sim.plant.Plant.drop_payload`).
+* Airdrop: ``m`` kg leave at once (:meth:`quad_sim.plant.model.Plant.drop_payload`).
 * Flow: a release rate ``r(t)`` in kg/s, piecewise linear in time
   (:class:`FlowProfile`). The payload is the *exact* integral of ``r`` (a
   piecewise quadratic), evaluated in closed form at any time, never an Euler
@@ -13,7 +13,7 @@ payload never goes below 0, so the mass never goes below the airframe mass
 
 This module validates profiles and builds their segment tables; the plant's
 mass at every RK4 stage is computed from those tables by
-:mod:`quad_sim.plant_kernel` (payload event ``(t_ref, P_ref)``:
+:mod:`quad_sim.plant.kernel` (payload event ``(t_ref, P_ref)``:
 ``payload(t) = max(0, P_ref - (C(t) - C(t_ref)))``, ``C`` the exact
 cumulative release, so nothing is summed step by step and nothing drifts; a
 profile whose start lies before the time it is set only releases from then on).
@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_sim import plant_kernel as pk
+from quad_sim.plant import kernel as pk
 
 
 class PayloadError(ValueError):

@@ -15,7 +15,7 @@ the hover simplification of Eq. (11):
       I w_dot = M - w x (I w) + M_g,
       M = (U2, U3, U4),  M_g = I_r (-q, p, 0) (-Omega_1 + Omega_2 - Omega_3 + Omega_4)
 
-  with ``M`` from the mixer of Eq. (7), (9) (see :mod:`quad_sim.mixer`);
+  with ``M`` from the mixer of Eq. (7), (9) (see :mod:`quad_sim.plant.mixer`);
 * attitude as a unit quaternion body->world, ROS order ``(x, y, z, w)``,
   with ``q_dot = 1/2 q (x) (0, w)`` in place of the singular Euler rates of
   Eq. (4);
@@ -50,7 +50,7 @@ e3`` and ``-w x h`` would carry the opposite sign. The term is tiny for this
 vehicle (``I_r`` sum of about 1e-3 N m s at most); the reaction torque of
 rotor acceleration (``-I_r Omega_dot``) is neglected, as in the paper.
 
-The right-hand side and the RK4 step are :mod:`quad_sim.plant_kernel`'s
+The right-hand side and the RK4 step are :mod:`quad_sim.plant.kernel`'s
 (compiled, the one implementation the plant, the engines and the tuner
 step); the public functions here validate their arguments and call it on a
 one-row plant record.
@@ -63,7 +63,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from quad_sim import plant_kernel
+from quad_sim.plant import kernel as plant_kernel
 
 STATE_SIZE = 17
 INPUT_SIZE = 7
@@ -96,7 +96,7 @@ class DynamicsParams:
         Current total mass m (airframe + payload), Eq. (3).
     inertia_kg_m2 : (3,) tuple, kg m^2
         Principal moments Ix, Iy, Iz about base_link axes, Eq. (5). Kept
-        constant when the payload changes (see :mod:`quad_sim.payload`).
+        constant when the payload changes (see :mod:`quad_sim.plant.payload`).
     arm_length_m : float, m
         l of Eq. (7), (9).
     thrust_coeff_n_s2 : float, N s^2
@@ -291,7 +291,7 @@ def rk4_integrate(t0_s: float, x0, u, params: DynamicsParams, dt_s: float,
                   n_steps: int) -> np.ndarray:
     """Integrate ``n_steps`` RK4 steps of ``dt_s`` with a held input and mass.
 
-    No ground contact here (that is :class:`quad_sim.plant.Plant`'s job).
+    No ground contact here (that is :class:`quad_sim.plant.model.Plant`'s job).
 
     Returns
     -------

@@ -30,7 +30,7 @@ rotor on a body axis at distance l from the centre, thrust along +z)::
   clockwise seen from above (angular velocity +z); rotors 2 and 4
   contribute ``+d O^2`` and spin clockwise (-z).
 
-The arithmetic is :mod:`quad_sim.plant_kernel`'s (the plant's held command
+The arithmetic is :mod:`quad_sim.plant.kernel`'s (the plant's held command
 is computed there); this module validates and reports.
 
 Saturation: the physical rotors cannot leave ``[omega_min, omega_max]``, so
@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_sim.plant_kernel import clip_speed_sq, forward_mix, inverse_mix
+from quad_sim.plant.kernel import clip_speed_sq, forward_mix, inverse_mix
 
 
 class WrenchCommandError(ValueError):
@@ -62,7 +62,8 @@ _WRENCH_NAMES = ('U1 (thrust, N)', 'U2 (roll torque, N m)', 'U3 (pitch torque, N
                  'U4 (yaw torque, N m)')
 
 
-def _readonly(values, dtype=float) -> np.ndarray:
+def readonly_array(values, dtype=float) -> np.ndarray:
+    """A copy of ``values`` that cannot be written to (the reports' and snapshots' arrays)."""
     arr = np.array(values, dtype=dtype)
     arr.flags.writeable = False
     return arr
@@ -102,7 +103,7 @@ class SaturationReport:
         (the order of the plant kernel's state fields ``command`` ..
         ``achieved_wrench``); ``speed_sq_min/max``: the rotor limits squared.
         """
-        v = _readonly(values)
+        v = readonly_array(values)
         requested_sq = v[8:12]
         low, high = requested_sq < speed_sq_min, requested_sq > speed_sq_max
         low.flags.writeable = high.flags.writeable = False

@@ -56,7 +56,7 @@ value; each refused message is counted in the summary's ``rejected_messages``)
   any applied) is applied at once, logged and counted in ``late_events``;
   drops add up, so a late drop is always applied at once.
 
-Command-loss failsafe (:mod:`quad_sim.failsafe`): after
+Command-loss failsafe (:mod:`quad_sim.plant.failsafe`): after
 ``failsafe.missed_ticks`` consecutive ticks without a valid wrench command
 (lockstep: missed deadlines; a valid command that arrives late, after its
 tick, shows a slow but live controller and restarts the count; the last
@@ -97,14 +97,64 @@ from quad_common.lockstep import (Arrival, InputRule, OutOfOrderEvent, TickGate,
                                   lead_refusal, out_of_order)
 from quad_common.node_base import (MODES, STEADY_CLOCK, PublisherWatch, ThrottledLog,
                                    declare_realtime_priority, run_node)
-from quad_common.params import declare, reject_unknown_overrides
+from quad_common.param_spec import ParamSpec
+from quad_common.params import declare, declare_specs, reject_unknown_overrides
 from quad_common.qos import CLOCK_QOS, EVENT_QOS, LATCHED_QOS, STREAM_QOS
 from quad_common.readiness import LinkCheck, parse_subscriber_counts, ready_topic_of
 from quad_common.rotations import rotate_world_to_body
 
-from quad_sim.failsafe import FailsafeParamsError, LandingFailsafe, LandingParams
-from quad_sim.simulator import (DisturbanceForce, PayloadDrop, PayloadFlow,
-                                SimulatorCore)
+from quad_sim.plant.failsafe import FailsafeParamsError, LandingFailsafe, LandingParams
+from quad_sim.plant.simulator import (DisturbanceForce, PayloadDrop, PayloadFlow,
+                                      SimulatorCore)
+
+
+#: The node's parameters besides ``mode``, ``config_dir`` and
+#: ``initial_payload_kg`` (its range is the vehicle's payload): one table,
+#: declared with its descriptors (``quad_common.params.declare_specs``).
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('duration_s', 0.0, 'stop after this much simulated time, s (0 = run until '
+              'shut down)', 0.0, 1e6),
+    ParamSpec('start_barrier.nodes', [''],
+              'node names that must be in the graph before tick 0'),
+    ParamSpec('start_barrier.topics', [''],
+              'topics (relative to /quad) between other nodes that must each show a '
+              'publisher and a subscriber in the graph before tick 0'),
+    ParamSpec('start_barrier.odom_subscribers', 1,
+              'matched /quad/odom subscriptions needed before tick 0', 0, 100),
+    ParamSpec('start_barrier.wrench_publishers', 1,
+              'matched /quad/wrench_cmd publishers needed before tick 0', 0, 100),
+    ParamSpec('start_barrier.scenario_player', False,
+              'wait for the scenario player\'s events (its published_events count) '
+              'before tick 0'),
+    ParamSpec('start_barrier.ready_nodes', [''],
+              'nodes (in /quad) whose latched <node>/ready flag must be true before '
+              'tick 0: each says its own links are matched (quad_common.readiness)'),
+    ParamSpec('start_barrier.subscribers', [''],
+              '<topic>=<count> for outputs (besides /quad/odom) that must match '
+              'that many subscriptions before tick 0'),
+    ParamSpec('start_barrier.settle_s', 0.5,
+              'wall time to wait after the barrier is met, s', 0.0, 60.0),
+    ParamSpec('start_barrier.timeout_s', 60.0,
+              'give up (exit 1) if the barrier is not met in this wall time, s', 0.1, 3600.0),
+    ParamSpec('start_barrier.realtime', False,
+              'realtime: meet the same start barrier before the clock starts (run_scenario '
+              'sets it; false: tick from start-up, for nodes started by hand in any order)'),
+    ParamSpec('limits.max_disturbance_force_n', DEFAULT_MAX_DISTURBANCE_FORCE_N,
+              'largest accepted disturbance force magnitude, N', 0.0, 1e5),
+    ParamSpec('limits.max_flow_rate_kg_s', DEFAULT_MAX_FLOW_RATE_KG_S,
+              'largest accepted payload release rate, kg/s', 0.0, 1e3),
+    ParamSpec('deadline_timeout_s', 0.0,
+              'lockstep: wall time to wait for a command before a missed deadline, s '
+              '(0 = the schedule\'s)', 0.0, 600.0),
+    ParamSpec('failsafe.missed_ticks', 5,
+              'lockstep: consecutive ticks without a valid wrench command (missed deadline '
+              'or refused) after which the land failsafe takes over', 1, 1_000_000),
+    ParamSpec('failsafe.command_timeout_s', 0.2,
+              'realtime: wall time without a valid wrench command after which the land '
+              'failsafe takes over, s', 0.001, 3600.0),
+    ParamSpec('failsafe.descent_rate_m_s', LandingParams().descent_rate_m_s,
+              'land failsafe: vertical descent speed, m/s', 0.01, 10.0),
+)
 
 
 class QuadSimNode(Node):
@@ -123,66 +173,25 @@ class QuadSimNode(Node):
         self.schedule = load_schedule(f'{config_dir}/schedule.yaml' if config_dir else None)
         payload_kg = declare(self, 'initial_payload_kg', vehicle.max_payload_kg,
                              'payload on board at t = 0, kg', 0.0, vehicle.max_payload_kg)
-        self.duration_s = declare(self, 'duration_s', 0.0,
-                                  'stop after this much simulated time, s (0 = run until '
-                                  'shut down)', 0.0, 1e6)
-        self.barrier_nodes = list(declare(
-            self, 'start_barrier.nodes', [''],
-            'node names that must be in the graph before tick 0'))
-        self.barrier_topics = list(declare(
-            self, 'start_barrier.topics', [''],
-            'topics (relative to /quad) between other nodes that must each show a '
-            'publisher and a subscriber in the graph before tick 0'))
-        self.barrier_odom_subscribers = declare(
-            self, 'start_barrier.odom_subscribers', 1,
-            'matched /quad/odom subscriptions needed before tick 0', 0, 100)
-        self.barrier_wrench_publishers = declare(
-            self, 'start_barrier.wrench_publishers', 1,
-            'matched /quad/wrench_cmd publishers needed before tick 0', 0, 100)
-        self.barrier_player = declare(
-            self, 'start_barrier.scenario_player', False,
-            'wait for the scenario player\'s events (its published_events count) '
-            'before tick 0')
-        self.barrier_ready_nodes = list(declare(
-            self, 'start_barrier.ready_nodes', [''],
-            'nodes (in /quad) whose latched <node>/ready flag must be true before '
-            'tick 0: each says its own links are matched (quad_common.readiness)'))
-        self.barrier_subscribers = parse_subscriber_counts(declare(
-            self, 'start_barrier.subscribers', [''],
-            '<topic>=<count> for outputs (besides /quad/odom) that must match '
-            'that many subscriptions before tick 0'), 'start_barrier.subscribers')
-        self.barrier_settle_s = declare(
-            self, 'start_barrier.settle_s', 0.5,
-            'wall time to wait after the barrier is met, s', 0.0, 60.0)
-        self.barrier_timeout_s = declare(
-            self, 'start_barrier.timeout_s', 60.0,
-            'give up (exit 1) if the barrier is not met in this wall time, s',
-            0.1, 3600.0)
-        self.barrier_in_realtime = declare(
-            self, 'start_barrier.realtime', False,
-            'realtime: meet the same start barrier before the clock starts (run_scenario '
-            'sets it; false: tick from start-up, for nodes started by hand in any order)')
-        self.max_disturbance_n = declare(
-            self, 'limits.max_disturbance_force_n', DEFAULT_MAX_DISTURBANCE_FORCE_N,
-            'largest accepted disturbance force magnitude, N', 0.0, 1e5)
-        self.max_flow_kg_s = declare(
-            self, 'limits.max_flow_rate_kg_s', DEFAULT_MAX_FLOW_RATE_KG_S,
-            'largest accepted payload release rate, kg/s', 0.0, 1e3)
-        deadline_timeout_s = declare(
-            self, 'deadline_timeout_s', 0.0,
-            'lockstep: wall time to wait for a command before a missed deadline, s '
-            '(0 = the schedule\'s)', 0.0, 600.0)
-        self.failsafe_missed_ticks = declare(
-            self, 'failsafe.missed_ticks', 5,
-            'lockstep: consecutive ticks without a valid wrench command (missed deadline '
-            'or refused) after which the land failsafe takes over', 1, 1_000_000)
-        self.failsafe_timeout_s = declare(
-            self, 'failsafe.command_timeout_s', 0.2,
-            'realtime: wall time without a valid wrench command after which the land '
-            'failsafe takes over, s', 0.001, 3600.0)
-        descent_rate_m_s = declare(
-            self, 'failsafe.descent_rate_m_s', LandingParams().descent_rate_m_s,
-            'land failsafe: vertical descent speed, m/s', 0.01, 10.0)
+        values = declare_specs(self, PARAMETERS)
+        self.duration_s = values['duration_s']
+        self.barrier_nodes = list(values['start_barrier.nodes'])
+        self.barrier_topics = list(values['start_barrier.topics'])
+        self.barrier_odom_subscribers = values['start_barrier.odom_subscribers']
+        self.barrier_wrench_publishers = values['start_barrier.wrench_publishers']
+        self.barrier_player = values['start_barrier.scenario_player']
+        self.barrier_ready_nodes = list(values['start_barrier.ready_nodes'])
+        self.barrier_subscribers = parse_subscriber_counts(values['start_barrier.subscribers'],
+                                                           'start_barrier.subscribers')
+        self.barrier_settle_s = values['start_barrier.settle_s']
+        self.barrier_timeout_s = values['start_barrier.timeout_s']
+        self.barrier_in_realtime = values['start_barrier.realtime']
+        self.max_disturbance_n = values['limits.max_disturbance_force_n']
+        self.max_flow_kg_s = values['limits.max_flow_rate_kg_s']
+        deadline_timeout_s = values['deadline_timeout_s']
+        self.failsafe_missed_ticks = values['failsafe.missed_ticks']
+        self.failsafe_timeout_s = values['failsafe.command_timeout_s']
+        descent_rate_m_s = values['failsafe.descent_rate_m_s']
         reject_unknown_overrides(self)
         try:
             self.failsafe = LandingFailsafe(vehicle, LandingParams(

@@ -4,7 +4,7 @@ Pure module (no ROS): the ``quad_sim`` node and the offline engine both drive
 this class with the same calls (set the held inputs, then ``advance`` by a
 whole number of RK4 substeps), so they produce the same trajectory. The
 class validates and reports; every substep is computed by
-:mod:`quad_sim.plant_kernel` on the plant's :attr:`Plant.record` (one row of
+:mod:`quad_sim.plant.kernel` on the plant's :attr:`Plant.record` (one row of
 its ``PLANT`` dtype), the same compiled code the batch engine and the tuner
 step.
 
@@ -39,12 +39,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_sim import plant_kernel as pk
-from quad_sim.dynamics import (STATE_SIZE, DynamicsParams, euler_zyx_from_quaternion,
-                               rotate_world_to_body, rotation_matrix_from_quaternion)
-from quad_sim.mixer import Mixer, SaturationReport, WrenchCommandError, wrench_values
-from quad_sim.payload import (DropError, FlowProfile, PayloadMassError, finite_number,
-                              flow_event)
+from quad_sim.plant import kernel as pk
+from quad_sim.plant.dynamics import (STATE_SIZE, DynamicsParams, euler_zyx_from_quaternion,
+                                     rotate_world_to_body, rotation_matrix_from_quaternion)
+from quad_sim.plant.mixer import (Mixer, SaturationReport, WrenchCommandError, readonly_array,
+                                  wrench_values)
+from quad_sim.plant.payload import (DropError, FlowProfile, PayloadMassError, finite_number,
+                                    flow_event)
 
 # Tolerance on "whole number of substeps", in substeps.
 _SUBSTEP_TOLERANCE = 1e-6
@@ -60,7 +61,7 @@ class PlantDivergedError(ValueError):
     """The integrated state is no longer finite."""
 
 
-#: The plant's (17,) state vector (layout of :mod:`quad_sim.dynamics`) is the
+#: The plant's (17,) state vector (layout of :mod:`quad_sim.plant.dynamics`) is the
 #: first five fields of the kernel's state, contiguous float64.
 _VECTOR_FIELDS = ('position', 'velocity', 'quaternion', 'body_rates', 'rotor_speeds')
 assert list(pk.PLANT_STATE.names[:5]) == list(_VECTOR_FIELDS) and \
@@ -72,12 +73,6 @@ _ALLOCATION_FIELDS = ('command', 'wrench', 'speed_sq_requested', 'achieved_wrenc
 assert [pk.PLANT_STATE.fields[name][1] for name in _ALLOCATION_FIELDS] == \
     [pk.PLANT_STATE.fields['command'][1] + 32 * k for k in range(4)]
 _ALLOCATION_OFFSET = _STATE_OFFSET + pk.PLANT_STATE.fields['command'][1]
-
-
-def _readonly(values) -> np.ndarray:
-    arr = np.array(values, dtype=float)
-    arr.flags.writeable = False
-    return arr
 
 
 @dataclass(frozen=True)
@@ -95,7 +90,7 @@ class PlantState:
     body_rates_rad_s : (3,) ndarray, rad/s
         p, q, r about base_link axes.
     rotor_speeds_rad_s : (4,) ndarray, rad/s
-        Omega_1..4 (layout in :mod:`quad_sim.mixer`).
+        Omega_1..4 (layout in :mod:`quad_sim.plant.mixer`).
     """
 
     position_m: np.ndarray
@@ -106,21 +101,21 @@ class PlantState:
 
     @classmethod
     def from_vector(cls, x) -> 'PlantState':
-        """Split a (17,) state vector (layout of :mod:`quad_sim.dynamics`)."""
+        """Split a (17,) state vector (layout of :mod:`quad_sim.plant.dynamics`)."""
         v = np.asarray(x, dtype=float)
         if v.shape != (STATE_SIZE,):
             raise PlantInputError(f'state vector must have shape ({STATE_SIZE},), got {v.shape}')
-        return cls(_readonly(v[0:3]), _readonly(v[3:6]), _readonly(v[6:10]),
-                   _readonly(v[10:13]), _readonly(v[13:17]))
+        return cls(readonly_array(v[0:3]), readonly_array(v[3:6]), readonly_array(v[6:10]),
+                   readonly_array(v[10:13]), readonly_array(v[13:17]))
 
     @classmethod
     def of_values(cls, x: np.ndarray) -> 'PlantState':
         """:meth:`from_vector` of a (17,) float array known good: one copy, five views."""
-        v = _readonly(x)
+        v = readonly_array(x)
         return cls(v[0:3], v[3:6], v[6:10], v[10:13], v[13:17])
 
     def as_vector(self) -> np.ndarray:
-        """(17,) state vector, layout of :mod:`quad_sim.dynamics`."""
+        """(17,) state vector, layout of :mod:`quad_sim.plant.dynamics`."""
         return np.concatenate([self.position_m, self.velocity_m_s, self.quaternion_xyzw,
                                self.body_rates_rad_s, self.rotor_speeds_rad_s])
 
@@ -212,7 +207,7 @@ class Plant:
     ------
     PlantInputError
         Bad ``physics_dt_s``, ``substeps`` or state.
-    quad_sim.payload.PayloadMassError
+    quad_sim.plant.payload.PayloadMassError
         ``payload_kg`` outside [0, max_payload_kg].
 
     Notes
@@ -256,7 +251,7 @@ class Plant:
             x = self._validated_state(state)
 
         pk.warm_up()             # no kernel is loaded later, inside a tick
-        #: The kernel's row of this plant (:data:`quad_sim.plant_kernel.PLANT`, length 1).
+        #: The kernel's row of this plant (:data:`quad_sim.plant.kernel.PLANT`, length 1).
         self.record = pk.new_plants(1)
         p = self.record['params']
         dyn = DynamicsParams.from_vehicle(vehicle)
@@ -356,7 +351,7 @@ class Plant:
 
         Raises
         ------
-        quad_sim.mixer.WrenchCommandError
+        quad_sim.plant.mixer.WrenchCommandError
             Wrong shape or non-finite component (the held command is kept).
         """
         self._hold(wrench)
@@ -385,7 +380,7 @@ class Plant:
 
         Raises
         ------
-        quad_sim.payload.DropError
+        quad_sim.plant.payload.DropError
             Negative, NaN, or more than the remaining payload.
         """
         m = finite_number(mass_kg, 'drop mass_kg', DropError)
@@ -406,7 +401,7 @@ class Plant:
         Parameters
         ----------
         profile : FlowProfile or float or None
-            A :class:`quad_sim.payload.FlowProfile`, None to stop the flow,
+            A :class:`quad_sim.plant.payload.FlowProfile`, None to stop the flow,
             or the profile's absolute start time in s when ``points`` is given.
         points : sequence of (time_from_start_s, rate_kg_s), optional
             With a start time: ``set_flow(start_time_s, points)`` is
@@ -414,7 +409,7 @@ class Plant:
 
         Raises
         ------
-        quad_sim.payload.FlowProfileError
+        quad_sim.plant.payload.FlowProfileError
             Negative or non-finite rate, bad times, too many points.
         """
         if points is not None:
@@ -455,7 +450,7 @@ class Plant:
 
     @property
     def state_values(self) -> tuple[float, ...]:
-        """Current (17,) state as a tuple of floats (layout of :mod:`quad_sim.dynamics`).
+        """Current (17,) state as a tuple of floats (layout of :mod:`quad_sim.plant.dynamics`).
 
         What :attr:`state` holds, without its five arrays: for hot loops.
         """
@@ -495,7 +490,7 @@ class Plant:
     @property
     def disturbance_force_n(self) -> np.ndarray:
         """Held external force, (3,) N, world ENU."""
-        return _readonly(self._state['force'][0])
+        return readonly_array(self._state['force'][0])
 
     @property
     def saturation(self) -> SaturationReport:
@@ -509,12 +504,12 @@ class Plant:
     @property
     def wrench_command(self) -> np.ndarray:
         """Held requested wrench [U1 N, U2, U3, U4 N m]."""
-        return _readonly(self._state['wrench'][0])
+        return readonly_array(self._state['wrench'][0])
 
     @property
     def rotor_speed_command_rad_s(self) -> np.ndarray:
         """Held (clipped) rotor speed command, (4,) rad/s."""
-        return _readonly(self._state['command'][0])
+        return readonly_array(self._state['command'][0])
 
     def _current_derivative(self) -> np.ndarray:
         out = np.empty(STATE_SIZE)
@@ -528,12 +523,12 @@ class Plant:
         Zero while resting (unless the lift-off condition already holds).
         Reflects a drop or a new command at once.
         """
-        return _readonly(self._current_derivative()[3:6])
+        return readonly_array(self._current_derivative()[3:6])
 
     @property
     def angular_acceleration_rad_s2(self) -> np.ndarray:
         """Body angular acceleration now, (3,) rad/s^2, base_link FLU."""
-        return _readonly(self._current_derivative()[10:13])
+        return readonly_array(self._current_derivative()[10:13])
 
     # -- integration -----------------------------------------------------------
     def advance(self, duration_s: float) -> AdvanceReport:

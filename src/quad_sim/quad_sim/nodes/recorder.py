@@ -101,12 +101,12 @@ from quad_common.params import declare, reject_unknown_overrides
 from quad_common.topics import EVENT_TOPICS, TOPIC_TYPES, absolute
 
 from quad_sim.bag.msgdefs import (
-    DELIMITER,
-    InvalidTypeNameError,
-    MessageDefinitionNotFoundError,
-    get_definition,
-    normalize_type_name,
-)
+                                  DELIMITER,
+                                  InvalidTypeNameError,
+                                  MessageDefinitionNotFoundError,
+                                  get_definition,
+                                  normalize_type_name,
+                                  )
 from quad_sim.bag.reader import UnknownMessageTypeError, get_message_class
 from quad_sim.bag.writer import BagExistsError, BagWriter
 

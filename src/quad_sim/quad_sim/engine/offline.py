@@ -1,15 +1,17 @@
 """The offline closed-loop engine: the lockstep schedule without ROS. Pure.
 
-It steps the same objects the nodes run — :class:`~quad_sim.simulator.SimulatorCore`
-for the plant and each controller package's *stage* (the pure part of its
-node's tick: ``AttitudeStage``, ``PositionStage``, ``EstimatorStage``) — on the
-schedule of DESIGN.md section 4, passing each the values its node would have
-decoded from the messages of that tick. The controllers are built from the
-same parameter file sections by the same ``build_*`` functions as the nodes.
-So, for the same scenario, the trajectory equals the lockstep ROS run's, which
-is what makes tuning and Monte Carlo on this engine trustworthy.
+One vehicle is a batch of one: :class:`OfflineRun` builds what the nodes
+run — :class:`~quad_sim.plant.simulator.SimulatorCore` for the plant and each
+controller package's *stage* (``AttitudeStage``, ``PositionStage``,
+``EstimatorStage``), from the same parameter file sections by the same
+``build_*`` functions as the nodes — and :meth:`OfflineRun.run` flies them
+on the compiled engine, :class:`quad_sim.engine.batch.BatchRun`, which
+steps each object's own compiled kernel on copies of its arrays. The nodes
+call the same kernels through the same objects, so for the same scenario
+the trajectory equals the lockstep ROS run's (``test/test_determinism.py``),
+which is what makes tuning and Monte Carlo on this engine trustworthy.
 
-Within tick k (t_k = k * tick):
+Within tick k (t_k = k * tick), as the nodes do on their messages:
 
 1. the simulator applies the events due at t_k and "publishes" odometry_k;
 2. if due, the estimator computes m-hat_k (Lyapunov: from the position
@@ -33,12 +35,11 @@ import numpy as np
 from quad_common.config import (ConfigError, Schedule, VehicleParams, config_dir, load_schedule,
                                 load_vehicle)
 from quad_common.param_spec import load_node_parameters, resolve
-from quad_common.rotations import (euler_to_quaternion, quaternion_to_euler,
-                                   rotate_world_to_body, unit_quaternion)
+from quad_common.rotations import euler_to_quaternion
 
 from quad_sim.scenario import (DropEvent, FlowEvent, ForceEvent, PoseSetpoint, Scenario,
                                TrajectorySetpoint)
-from quad_sim.simulator import DisturbanceForce, PayloadDrop, PayloadFlow, SimulatorCore
+from quad_sim.plant.simulator import DisturbanceForce, PayloadDrop, PayloadFlow, SimulatorCore
 
 #: Parameters the orchestrator sets on every node (not part of a set's file).
 COMMON_PARAMETERS = ('mode', 'config_dir', 'use_sim_time', 'deadline_timeout_s')
@@ -64,6 +65,9 @@ class Trajectory:
     wrench : (N, 4) command held over the tick (U1 N, U2..U4 N m)
     reference_m : (N, 3) newest position reference (tracking errors + position)
     disturbance_estimate_n : (N, 3) newest D-hat
+    attitude_setpoint_rad : (N, 3) newest roll, pitch, yaw setpoint as the attitude
+        controller decoded it (NaN before the first)
+    thrust_setpoint_n : (N,) newest thrust setpoint U1 (NaN before the first)
     """
 
     time_s: np.ndarray
@@ -77,25 +81,8 @@ class Trajectory:
     wrench: np.ndarray
     reference_m: np.ndarray
     disturbance_estimate_n: np.ndarray
-
-
-def odometry_of(core: SimulatorCore) -> tuple:
-    """The decoded odometry of the current tick, exactly as a node decodes it.
-
-    (position_m, quaternion_xyzw, velocity_body_m_s, body_rates_rad_s): the
-    node publishes the body-frame velocity and every receiver normalises the
-    quaternion through :func:`~quad_common.rotations.unit_quaternion`.
-    """
-    x = core.plant.state_values
-    quaternion_raw = x[6:10]
-    return x[0:3], unit_quaternion(quaternion_raw, 'pose.pose.orientation'), \
-        rotate_world_to_body(quaternion_raw, x[3:6]), x[10:13]
-
-
-def decoded_attitude_setpoint(stamp_ns: int, rpy) -> tuple:
-    """(stamp, rpy) as the attitude node decodes the position node's quaternion."""
-    quaternion = unit_quaternion(euler_to_quaternion(*rpy), 'quaternion')
-    return stamp_ns, quaternion_to_euler(*quaternion)
+    attitude_setpoint_rad: Optional[np.ndarray] = None
+    thrust_setpoint_n: Optional[np.ndarray] = None
 
 
 @dataclass
@@ -134,17 +121,16 @@ def build_controller_set(controller_set: str, vehicle: VehicleParams, schedule: 
                        ignore=COMMON_PARAMETERS)
 
     def built(module, given, build):
-        # Gain validation raises each package's ValueError; say which file and node.
+        # A check that did not know the file (source '') is told which file and node.
+        where = f'{path} [/quad/{module.NODE_NAME}]'
         try:
             return build(given)
-        except ConfigError:
-            raise
+        except ConfigError as exc:
+            if exc.source:
+                raise
+            raise ConfigError(where, exc.key, exc.problem) from exc   # the file and node
         except ValueError as exc:
-            field_name = getattr(exc, 'field', None)
-            kind = given.get('controller')
-            key = f'{kind}.{field_name}' if field_name and kind else ''
-            raise ConfigError(f'{path} [/quad/{module.NODE_NAME}]', key,
-                              f'invalid value: {exc}') from exc
+            raise ConfigError(where, '', f'invalid value: {exc}') from exc
 
     tick = schedule.tick_period_s
     attitude_extra = {} if nominal_mass_kg is None else {'nominal_mass_kg': nominal_mass_kg}
@@ -231,64 +217,13 @@ class OfflineRun:
                      p.acceleration_m_s2) for p in setpoint.points], -1)
 
     def run(self) -> Trajectory:
-        """Fly the whole duration; return one row per tick (t = 0 .. duration)."""
-        schedule, core = self.schedule, self.core
-        attitude, position, estimator = (self.stages.attitude, self.stages.position,
-                                         self.stages.estimator)
-        position_every = schedule.position_every_ticks
-        estimator_every = schedule.estimator_every_ticks
-        last_tick = int(round(self.duration_s / schedule.tick_period_s))
-        rows = []
-        attitude_sp = thrust_sp = None
-        terms = None            # (stamp, z8, bracket, z7) of the previous position tick
-        mass_estimate = None
-        reference = (float('nan'),) * 3
-        d_hat = (0.0, 0.0, 0.0)
-        wrench = (0.0, 0.0, 0.0, 0.0)
-        for tick in range(last_tick + 1):
-            core.begin_tick()
-            stamp_ns = core.time_ns
-            odometry = odometry_of(core)
-            if tick == last_tick:
-                rows.append(self._row(stamp_ns, mass_estimate, wrench, reference, d_hat))
-                break
-            if estimator is not None and tick % estimator_every == 0:
-                mass_estimate = estimator.step(stamp_ns, odometry, terms).mass_kg
-                attitude.set_hover_thrust(mass_estimate * self.vehicle.gravity_m_s2)
-            if tick % position_every == 0:
-                out = position.step(stamp_ns, odometry, mass_estimate)
-                command = out.command
-                attitude_sp = decoded_attitude_setpoint(stamp_ns,
-                                                        command.attitude_setpoint_rpy_rad)
-                thrust_sp = (stamp_ns, float(command.thrust_n))
-                if command.altitude_terms is not None:
-                    at = command.altitude_terms
-                    terms = (stamp_ns, at.z8_m_s, at.bracket_z_m_s2, at.z7_m)
-                errors = command.tracking_errors_m
-                reference = tuple(p + e for p, e in zip(odometry[0], errors))
-                d_hat = tuple(command.disturbance_estimate_n)
-            wrench = attitude.step(stamp_ns, odometry, attitude_sp, thrust_sp).wrench
-            if estimator is not None:
-                estimator.add_wrench(stamp_ns, wrench, odometry)
-            rows.append(self._row(stamp_ns, mass_estimate, wrench, reference, d_hat))
-            core.end_tick(wrench, report=False)
-        return self._trajectory(rows)
+        """Fly the whole duration; return one row per tick (t = 0 .. duration).
 
-    def _row(self, stamp_ns, mass_estimate, wrench, reference, d_hat):
-        plant = self.core.plant
-        return (stamp_ns * 1e-9, plant.state_values, plant.mass_kg,
-                float('nan') if mass_estimate is None else mass_estimate, wrench, reference,
-                d_hat)
-
-    @staticmethod
-    def _trajectory(rows) -> Trajectory:
-        cols = list(zip(*rows))
-        state = np.array(cols[1], dtype=float)          # (N, 17), layout of quad_sim.dynamics
-        quaternion = state[:, 6:10]
-        euler = np.array([quaternion_to_euler(*row[6:10]) for row in cols[1]]).reshape(-1, 3)
-        return Trajectory(np.array(cols[0]), state[:, 0:3], state[:, 3:6], quaternion,
-                          euler, state[:, 10:13], np.array(cols[2]), np.array(cols[3]),
-                          np.array(cols[4]), np.array(cols[5]), np.array(cols[6]))
+        A batch of one on the compiled engine. The objects are copied, not
+        stepped, so a second ``run()`` flies the same flight again.
+        """
+        from quad_sim.engine.batch import BatchRun
+        return BatchRun([self]).run().trajectory(0)
 
 
 def run_many(scenarios, controller_set: str, **options) -> np.ndarray:

@@ -36,7 +36,7 @@ Pass criteria (a scenario's ``pass_criteria``; each passes if value <= threshold
   not known: not in ``custom_data`` and not given to :func:`report_bag`).
 
 The verdict is ``fail`` if any criterion failed, ``pass`` if at least one
-passed and none failed, ``n/a`` otherwise. See :mod:`quad_sim.metrics` for
+passed and none failed, ``n/a`` otherwise. See :mod:`quad_sim.analysis.metrics` for
 the definitions of every metric.
 
 Exit status: 0 when the report was produced (pass/fail is in the output;
@@ -53,7 +53,7 @@ their log time.
 Python API (used by the orchestrator): :func:`report_bag`,
 :func:`compare_reports`; :func:`load_run` and :func:`write_figures` for
 finer control. The metrics themselves are in the pure
-:mod:`quad_sim.metrics`.
+:mod:`quad_sim.analysis.metrics`.
 """
 
 from __future__ import annotations
@@ -76,11 +76,11 @@ from quad_common.conversions import (InvalidMessage, mass_from_msg, odometry_fro
                                      payload_flow_from_msg, pose_from_msg, quaternion_from_msg,
                                      require_finite, stamp_to_ns)
 from quad_common.rotations import quaternion_to_euler
-from quad_sim import metrics
+from quad_sim.analysis import metrics
 from quad_sim.bag.reader import (BagCorruptError, MessageDeserializationError,
                                  UnknownMessageTypeError, UnsupportedBagError, open_bag)
-from quad_sim.metrics import (FlowProfile, MetricsInputError, PoseReference, RunMetrics,
-                              RunSignals, Series, TrajectoryReference)
+from quad_sim.analysis.metrics import (FlowProfile, MetricsInputError, PoseReference, RunMetrics,
+                                       RunSignals, Series, TrajectoryReference)
 
 REPORT_FORMAT = 'quad_sim.bag_report/1'
 PROG = 'bag_report'
@@ -127,7 +127,7 @@ class RunData:
     custom_data : dict of str to str
     time_origin_s : float, s
         Subtracted from every stamp (0 for sim time).
-    signals : quad_sim.metrics.RunSignals
+    signals : quad_sim.analysis.metrics.RunSignals
     euler_rad : Series
         Odometry attitude (N, 3): roll, pitch, yaw (yaw unwrapped), rad.
     attitude_setpoint_rad : Series or None

@@ -1,0 +1,53 @@
+"""``python -m quad_sim.warm``: compile every numba kernel into its cache once, after a build.
+
+The per-tick math of the plant, the controllers and the estimator is
+compiled with ``cache=True``: numba writes the machine code beside the
+installed sources and later processes load it in milliseconds. Every stage
+loads its kernels when it is built (a node does so before it raises its
+ready flag), so nothing compiles inside a tick; but on a fresh build that
+load is a compile of a few seconds per process. ``make setup`` runs this
+once after ``colcon build``, so that no node, engine run or test pays it.
+
+It builds what flies (both controller sets, both estimators, each on the
+batch engine for two ticks) and the tuner's population objective for both
+attitude controllers, and prints how long that took.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+
+def warm() -> float:
+    """Compile (or load) every kernel; the wall time it took, s."""
+    start = time.monotonic()
+    from quad_common.config import load_schedule, load_vehicle
+    from quad_sim.engine.batch import BatchRun
+    from quad_sim.engine.offline import OfflineRun
+    from quad_sim.scenario import load_scenario
+    from quad_sim.tuning.config import load_tuning_config
+    from quad_sim.tuning.objective import AttitudeObjective
+
+    vehicle, schedule = load_vehicle(), load_schedule()
+    two_ticks_s = 2 * schedule.tick_period_s
+    scenario = load_scenario('airdrop', vehicle)
+    for controller_set, estimator in (('fo_ib', 'lyapunov'), ('fo_ib', 'kalman'),
+                                      ('pid', 'lyapunov')):
+        run = OfflineRun(scenario, controller_set, duration_s=two_ticks_s, estimator=estimator,
+                         vehicle=vehicle, schedule=schedule)
+        BatchRun([run]).run()
+    config = load_tuning_config(vehicle=vehicle)
+    for controller in ('fopid', 'pid'):
+        objective = AttitudeObjective(controller, config, vehicle=vehicle, schedule=schedule)
+        objective(objective.current_vector()[None, :])
+    return time.monotonic() - start
+
+
+def main() -> int:
+    print(f'numba kernels compiled or loaded from the cache in {warm():.1f} s', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
