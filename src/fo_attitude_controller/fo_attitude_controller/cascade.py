@@ -46,8 +46,7 @@ from fo_attitude_controller.kernel import (ANTI_WINDUP_CODES, AW_BACK_CALCULATIO
                                            AW_CLAMPING, STATUS_NON_FINITE_INPUT,
                                            STATUS_NON_FINITE_OUTPUT, STATUS_OK,
                                            attitude_dtype, copy_into, gl_capacity, loop_dtype)
-
-_TWO_PI = 2.0 * math.pi
+from quad_common.kernel_math import wrap_angle_rad
 
 
 class NonFiniteInputError(ValueError):
@@ -56,12 +55,6 @@ class NonFiniteInputError(ValueError):
 
 class NonFiniteOutputError(ValueError):
     """A step's output was not finite (its state, or the thrust, is not)."""
-
-
-@numba.njit(cache=True)
-def wrap_angle_rad(angle_rad):
-    """Wrap an angle to ``(-pi, pi]``, rad."""
-    return math.pi - (math.pi - angle_rad) % _TWO_PI
 
 
 @numba.njit(cache=True)

@@ -16,6 +16,7 @@ from typing import NamedTuple, Optional
 import numba
 
 from quad_common.kernel_math import quaternion_to_euler
+from quad_common.state import Odometry
 
 from fo_attitude_controller.cascade import cascade_step, raise_for_status
 from fo_attitude_controller.kernel import STATUS_NON_FINITE_OUTPUT, STATUS_OK
@@ -154,7 +155,7 @@ class AttitudeStage:
         """Set the failsafe thrust, N: m_hat g of the newest mass estimate (or nominal)."""
         self.hover_thrust_n = thrust_n
 
-    def step(self, stamp_ns: int, odometry, attitude_setpoint: Optional[tuple],
+    def step(self, stamp_ns: int, odometry: Odometry, attitude_setpoint: Optional[tuple],
              thrust_setpoint: Optional[tuple]) -> AttitudeOutput:
         """Compute the wrench for one tick (:func:`attitude_step`).
 

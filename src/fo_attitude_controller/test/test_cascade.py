@@ -10,11 +10,11 @@ import math
 
 import numpy as np
 import pytest
+from quad_common.kernel_math import wrap_angle_rad
 
 from fo_attitude_controller.cascade import (
     AxisLoop, FOCascadeAttitudeController, NonFiniteInputError,
-    PIDCascadeAttitudeController, body_rates_to_euler_rates, euler_rates_to_body_rates,
-    wrap_angle_rad)
+    PIDCascadeAttitudeController, body_rates_to_euler_rates, euler_rates_to_body_rates)
 from fo_attitude_controller.fractional import (BackwardDifference, BackwardEulerIntegrator,
                                                make_operator)
 from fo_attitude_controller.gains import (AntiWindupConfig, FOAttitudeGains, FOPDGains,

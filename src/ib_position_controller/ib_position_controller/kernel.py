@@ -42,7 +42,8 @@ from typing import NamedTuple, Sequence
 import numpy as np
 from numba import njit
 
-from quad_common.kernel_math import clip, quaternion_to_euler, rotate_body_to_world
+from quad_common.kernel_math import (clip, quaternion_to_euler, rotate_body_to_world,
+                                     wrap_angle_rad)
 
 __all__ = ['CONTROLLER_IB', 'CONTROLLER_PID', 'KIND_POSE', 'KIND_TRAJECTORY', 'KNOT',
            'NEVER_NS', 'OUT', 'POSITION', 'PositionArrays', 'SETPOINT', 'attitude_from_accel',
@@ -187,12 +188,6 @@ POSITION = _records([
 
 # -- helpers ----------------------------------------------------------------------
 @njit(cache=True)
-def _wrap(angle):
-    """The angle in [-pi, pi], by atan2(sin, cos), rad."""
-    return math.atan2(math.sin(angle), math.cos(angle))
-
-
-@njit(cache=True)
 def _clamp(value, limit):
     """value clamped to [-limit, limit]."""
     return limit if value > limit else (-limit if value < -limit else value)
@@ -205,7 +200,7 @@ def _set_pose(r, x, y, z, yaw_rad):
     r.hold_position_m[0] = x
     r.hold_position_m[1] = y
     r.hold_position_m[2] = z
-    r.hold_yaw_rad = _wrap(yaw_rad)
+    r.hold_yaw_rad = wrap_angle_rad(yaw_rad)
     r.knots = 0
 
 
@@ -225,7 +220,7 @@ def _sample(r, knots, t_s):
     first = knots[0]
     if t_s <= first.time_s:
         p, v, a = first.position_m, first.velocity_m_s, first.acceleration_m_s2
-        return p[0], p[1], p[2], v[0], v[1], v[2], a[0], a[1], a[2], _wrap(first.yaw_rad)
+        return p[0], p[1], p[2], v[0], v[1], v[2], a[0], a[1], a[2], wrap_angle_rad(first.yaw_rad)
     # The last knot at or before t_s (bisect_right - 1).
     low, high = 0, n
     while low < high:
@@ -254,7 +249,7 @@ def _sample(r, knots, t_s):
     ay = a0[1] + s * (a1[1] - a0[1])
     az = a0[2] + s * (a1[2] - a0[2])
     yaw = k0.yaw_rad + s * (k1.yaw_rad - k0.yaw_rad)
-    return px, py, pz, vx, vy, vz, ax, ay, az, _wrap(yaw)
+    return px, py, pz, vx, vy, vz, ax, ay, az, wrap_angle_rad(yaw)
 
 
 @njit(cache=True)
@@ -290,15 +285,15 @@ def _set_trajectory(r, knots, points, first, count, start_s):
             knot.acceleration_m_s2[j] = point.acceleration_m_s2[j]
         knot.yaw_rad = point.yaw_rad
         k += 1
-    previous = _wrap(knots[0].yaw_rad)
+    previous = wrap_angle_rad(knots[0].yaw_rad)
     knots[0].yaw_rad = previous
     for k in range(1, n):
-        previous = previous + _wrap(knots[k].yaw_rad - previous)
+        previous = previous + wrap_angle_rad(knots[k].yaw_rad - previous)
         knots[k].yaw_rad = previous
     last = knots[n - 1]
     for j in range(3):
         r.hold_position_m[j] = last.position_m[j]
-    r.hold_yaw_rad = _wrap(previous)
+    r.hold_yaw_rad = wrap_angle_rad(previous)
     r.knots = n
     return STATUS_OK
 

@@ -39,6 +39,7 @@ from quad_common.limits import MAX_ACCELERATION_M_S2, MAX_SPEED_M_S, norm_beyond
 from quad_common.param_spec import ParamSpec, section
 from quad_common.rotations import (NotUnitQuaternion, quaternion_to_euler,
                                    rotate_body_to_world, unit_quaternion)
+from quad_common.state import Odometry
 
 from ib_position_controller import kernel
 from ib_position_controller.backstepping import (BacksteppingGains, CompiledController,
@@ -548,7 +549,8 @@ class PositionStage:
         return len(self._queue) - int(self._position[0].reference.next_setpoint)
 
     # -- control ---------------------------------------------------------
-    def step(self, stamp_ns: int, odometry, mass_estimate_kg: Optional[float]) -> PositionStep:
+    def step(self, stamp_ns: int, odometry: Odometry,
+             mass_estimate_kg: Optional[float]) -> PositionStep:
         """Compute the setpoints of one due tick.
 
         Parameters

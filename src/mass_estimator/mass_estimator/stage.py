@@ -33,6 +33,7 @@ from typing import Any, Mapping, NamedTuple, Optional
 
 from quad_common.config import ConfigError, Schedule, VehicleParams
 from quad_common.param_spec import ParamSpec, section
+from quad_common.state import Odometry
 
 from mass_estimator import kernel
 from mass_estimator.config import (EstimatorParameterError, HoverThrustKfParams,
@@ -228,7 +229,7 @@ class EstimatorStage:
         state = self.record['state'][0]
         return int(state['previous_tick_ns']) if state['has_previous_tick'] else None
 
-    def add_wrench(self, stamp_ns: int, wrench, odometry=None) -> bool:
+    def add_wrench(self, stamp_ns: int, wrench, odometry: Optional[Odometry] = None) -> bool:
         """Record the wrench command of one tick (``kalman``; ignored by ``lyapunov``).
 
         Parameters
@@ -268,7 +269,8 @@ class EstimatorStage:
             return False
         return True
 
-    def step(self, stamp_ns: int, odometry, altitude_terms: Optional[tuple]) -> MassEstimate:
+    def step(self, stamp_ns: int, odometry: Odometry,
+             altitude_terms: Optional[tuple]) -> MassEstimate:
         """m_hat of one due tick.
 
         Parameters

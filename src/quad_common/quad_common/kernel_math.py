@@ -13,6 +13,8 @@ gets exactly the values the node code gets.
 from __future__ import annotations
 
 
+import math
+
 from numba import njit
 
 from quad_common import rotations
@@ -48,3 +50,12 @@ def clip(value, low, high):
     """``min(max(value, low), high)`` as Python evaluates it (keeps the sign of a zero)."""
     value = low if low > value else value
     return high if high < value else value
+
+
+_TWO_PI = 2.0 * math.pi
+
+
+@njit(cache=True)
+def wrap_angle_rad(angle_rad):
+    """An angle wrapped to ``(-pi, pi]``, rad: the one wrap of every controller."""
+    return math.pi - (math.pi - angle_rad) % _TWO_PI

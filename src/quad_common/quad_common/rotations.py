@@ -39,14 +39,6 @@ def unit_quaternion(xyzw, field: str = 'quaternion',
     return (x / norm, y / norm, z / norm, w / norm)
 
 
-def wrap_angle(angle_rad: float) -> float:
-    """Wrap an angle to (-pi, pi], rad."""
-    wrapped = math.fmod(angle_rad + math.pi, 2.0 * math.pi)
-    if wrapped <= 0.0:
-        wrapped += 2.0 * math.pi
-    return wrapped - math.pi
-
-
 def euler_to_quaternion(roll_rad: float, pitch_rad: float,
                         yaw_rad: float) -> tuple[float, float, float, float]:
     """ZYX Euler angles -> unit quaternion (x, y, z, w), body-to-world."""

@@ -9,7 +9,8 @@ import yaml
 from quad_common.config import ConfigError, load_schedule, load_vehicle, load_yaml_file
 from quad_common.rotations import (euler_to_quaternion, quaternion_to_euler,
                                    quaternion_to_matrix, rotate_body_to_world,
-                                   rotate_world_to_body, wrap_angle)
+                                   rotate_world_to_body)
+from quad_common.kernel_math import wrap_angle_rad
 
 CONFIG = Path(__file__).resolve().parents[3] / 'config'
 
@@ -109,8 +110,8 @@ def test_euler_quaternion_round_trip_and_matrix_column_is_eq3():
         assert rotate_world_to_body(q, rotate_body_to_world(q, v)) == pytest.approx(v)
 
 
-def test_wrap_angle():
-    assert wrap_angle(math.pi) == pytest.approx(math.pi)
-    assert wrap_angle(-math.pi) == pytest.approx(math.pi)
-    assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
-    assert wrap_angle(0.25) == pytest.approx(0.25)
+def test_the_one_angle_wrap_maps_to_minus_pi_exclusive_pi_inclusive():
+    assert wrap_angle_rad(math.pi) == pytest.approx(math.pi)
+    assert wrap_angle_rad(-math.pi) == pytest.approx(math.pi)
+    assert wrap_angle_rad(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+    assert wrap_angle_rad(0.25) == pytest.approx(0.25)

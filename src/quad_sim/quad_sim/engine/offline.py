@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 
@@ -40,6 +40,11 @@ from quad_common.rotations import euler_to_quaternion
 from quad_sim.scenario import (DropEvent, FlowEvent, ForceEvent, PoseSetpoint, Scenario,
                                TrajectorySetpoint)
 from quad_sim.plant.simulator import DisturbanceForce, PayloadDrop, PayloadFlow, SimulatorCore
+
+if TYPE_CHECKING:       # imported where the stages are built (numba loads with them)
+    from fo_attitude_controller.stage import AttitudeStage
+    from ib_position_controller.stage import PositionStage
+    from mass_estimator.stage import EstimatorStage
 
 #: Parameters the orchestrator sets on every node (not part of a set's file).
 COMMON_PARAMETERS = ('mode', 'config_dir', 'use_sim_time', 'deadline_timeout_s')
@@ -89,9 +94,9 @@ class Trajectory:
 class ControllerSet:
     """The stages of one controller set, built from its parameter file."""
 
-    attitude: object
-    position: object
-    estimator: Optional[object] = None
+    attitude: 'AttitudeStage'
+    position: 'PositionStage'
+    estimator: Optional['EstimatorStage'] = None       # the fo_ib set's
     notes: dict = field(default_factory=dict)
 
 

@@ -22,10 +22,10 @@ import math
 import numba
 import numpy as np
 
-from fo_attitude_controller.cascade import rate_loops_saturated, wrap_angle_rad
+from fo_attitude_controller.cascade import rate_loops_saturated
 from fo_attitude_controller.kernel import stacked as stacked_attitudes
 from fo_attitude_controller.stage import attitude_step
-from quad_common.kernel_math import quaternion_to_euler
+from quad_common.kernel_math import quaternion_to_euler, wrap_angle_rad
 
 from quad_sim.plant import kernel as plant_kernel
 from quad_sim.plant.model import Plant, batch_records
