@@ -75,7 +75,7 @@ bench-deps: $(BENCH_STAMP)
 bench: $(BUILD_STAMP) $(BENCH_STAMP)
 	$(ENV) python bench/make_bench.py
 
-# Issue #7 item 4: 10 min simulated of spraying and spiral in lockstep (about
+# The soak run: 10 min simulated of spraying and spiral in lockstep (about
 # 20 min); the next `make bench` puts bench/results/soak.json into docs/benchmarks.md.
 soak: $(BUILD_STAMP)
 	@mkdir -p bench/results

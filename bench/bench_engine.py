@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark: the offline engine vs rotorpy, same experiment, one invocation (not a test).
 
-The experiment (issue #8 item 1): from hover/rest, a position step to
+The experiment: from hover/rest, a position step to
 (1, 1, 1) m, 10 s simulated, 500 Hz control.
 
 * rotorpy 3.0.0 (benchmark-only dependency, ``bench/requirements-bench.lock``,

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Soak benchmark (issue #7 item 4; not a test): long lockstep runs, nothing may leak or drop.
+"""Soak benchmark (not a test): long lockstep runs, nothing may leak or drop.
 
 For each scenario (default ``spraying`` and ``spiral``), one ``run_scenario
 NAME --duration 600`` in lockstep with every node a process and the recorder

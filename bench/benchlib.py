@@ -86,7 +86,7 @@ def stage_step_costs(controller_set: str, estimator: str = 'lyapunov',
     from quad_common.config import load_vehicle
     from quad_common.rotations import (euler_to_quaternion, quaternion_to_euler,
                                        rotate_world_to_body, unit_quaternion)
-    from quad_sim.engine.offline import OfflineRun
+    from quad_sim.engine import OfflineRun      # a module before the engine was a package
     from quad_sim.scenario import load_scenario
     vehicle = load_vehicle()
     scenario = load_scenario(scenario_name, vehicle)

@@ -254,7 +254,7 @@ def write_doc(results: dict, facts: dict, started: datetime.datetime, total_s: f
         '',
         '## Summary',
         '',
-        '| benchmark | measured | baseline (same invocation) | ratio | goal (issue #8) |',
+        '| benchmark | measured | baseline (same invocation) | ratio | goal |',
         '|---|---|---|---|---|',
     ]
     out += [f'| {a} | {b} | {c} | {d} | {e} |' for a, b, c, d, e in rows]
@@ -267,7 +267,7 @@ def write_doc(results: dict, facts: dict, started: datetime.datetime, total_s: f
         r = results[key]
         out += [f'### {r["label"]}', '', f'`{r["command"]}` ({r["wall_s"]:.0f} s)', '', '```',
                 r['stdout'], '```', '']
-    out += ['### Soak (issue #7 item 4)', '', soak_section()]
+    out += ['### Soak', '', soak_section()]
     out += ['## Reading the figures', '', (ROOT / 'bench' / 'NOTES.md').read_text().strip()
             if (ROOT / 'bench' / 'NOTES.md').exists() else '', '']
     DOC.write_text('\n'.join(out).rstrip() + '\n')

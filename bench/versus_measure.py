@@ -32,8 +32,11 @@ def stage_costs(controller_set: str, estimator: str) -> dict:
 def engine_rates() -> dict:
     """Vehicle-steps per second of the offline engine and the batch (CPU time)."""
     from quad_common.config import load_schedule, load_vehicle
-    from quad_sim.engine.batch import BatchRun
-    from quad_sim.engine.offline import OfflineRun
+    from quad_sim.engine import OfflineRun
+    try:
+        from quad_sim.engine import BatchRun
+    except ImportError:                  # before the engine was one package
+        from quad_sim.batch.engine import BatchRun
     from quad_sim.scenario import load_scenario
     vehicle = load_vehicle()
     ticks = round(DURATION_S / load_schedule().tick_period_s)

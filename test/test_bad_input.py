@@ -1,4 +1,4 @@
-"""Bad input on every subscribed topic during a real lockstep flight (issue 7, item 1).
+"""Bad input on every subscribed topic during a real lockstep flight.
 
 ``run_scenario constant_mass --controller fo_ib`` hovers at (1, 1, 1); the
 test joins the run's ROS domain and, once the vehicle hovers, publishes

@@ -1,4 +1,4 @@
-"""Two runs at once do not hear each other: each has its own ROS domain (issue 7, part 5)."""
+"""Two runs at once do not hear each other: each has its own ROS domain."""
 
 import re
 

@@ -18,7 +18,7 @@ logic once:
 - :class:`EventQueue` buffers stamped commands and events (setpoints,
   payload drops) and hands each out at the first tick at or after its stamp.
 
-Messages out of time order (DESIGN.md section 3 and issue 7):
+Messages out of time order (DESIGN.md section 3):
 
 - a stream input stamped before both the newest valid message of that input
   and the newest tick already released cannot be used by any tick to come

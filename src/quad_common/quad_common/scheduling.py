@@ -1,4 +1,4 @@
-"""Real-time scheduling of a node's process (realtime mode, issue 8).
+"""Real-time scheduling of a node's process (realtime mode).
 
 A 500 Hz loop on a shared machine misses its period when its process waits
 for a core behind other processes: on the 2-core development machine the

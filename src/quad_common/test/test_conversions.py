@@ -1,4 +1,4 @@
-"""Validation of every contract message the nodes receive (issue 7, bad input).
+"""Validation of every contract message the nodes receive (bad input).
 
 Each refusal names the field and the value; each valid message passes with
 its numbers unchanged.
