@@ -114,11 +114,16 @@ class PublisherWatch:
     log. ``check`` runs on a slow steady timer; it reads the graph cache.
     """
 
+    #: Checks to wait for discovery to name a new publisher's node (rclpy says
+    #: ``_NODE_NAME_UNKNOWN_`` until the participant's node info arrives).
+    NAME_WAIT_CHECKS = 5
+
     def __init__(self, node: Node, log: 'ThrottledLog'):
         self._node = node
         self._log = log
         self._subscriptions: dict[str, Any] = {}
         self._reported: dict[str, int] = {}
+        self._waited: dict[str, int] = {}
 
     def add(self, topic: str, subscription) -> None:
         """Watch ``subscription`` of ``topic``."""
@@ -130,10 +135,16 @@ class PublisherWatch:
             count = subscription.get_publisher_count()
             if count <= max(1, self._reported.get(topic, 1)):
                 continue
-            self._reported[topic] = count
             name = self._node.resolve_topic_name(topic)
             nodes = sorted(f'{info.node_namespace.rstrip("/")}/{info.node_name}'
                            for info in self._node.get_publishers_info_by_topic(name))
+            waited = self._waited.get(topic, 0)
+            if any('_NODE_NAME_UNKNOWN_' in node for node in nodes) and \
+                    waited < self.NAME_WAIT_CHECKS:
+                self._waited[topic] = waited + 1      # name it at a later check
+                continue
+            self._waited.pop(topic, None)
+            self._reported[topic] = count
             self._log.warn(f'publishers:{topic}:{count}', (
                 f'{count} publishers on {name} ({", ".join(nodes)}): the topic has one '
                 'producer, and a valid message from any other can win a tick (a message '
