@@ -12,8 +12,9 @@ import pytest
 from scipy.optimize import brentq
 
 from quad_sim.analysis import metrics
-from quad_sim.analysis.metrics import (FlowProfile, MetricsInputError, PoseReference,
-                                       RunSignals, Series, TrajectoryReference)
+from quad_sim.analysis.metrics import (MetricsInputError, PoseReference, RunSignals, Series,
+                                       TrajectoryReference)
+from quad_sim.plant.payload import FlowProfile
 from quad_sim.scenario import sin2_flow_points
 
 DT_ODOM = 0.002

@@ -60,6 +60,8 @@ from typing import Mapping, Optional, Sequence, Union
 
 import numpy as np
 
+from quad_sim.plant.payload import FlowProfile
+
 #: Settling band and mass-estimate tolerance, fraction.
 SETTLING_BAND_RATIO = 0.02
 MASS_TOLERANCE_RATIO = 0.02
@@ -156,34 +158,6 @@ ReferenceProgram = Union[PoseReference, TrajectoryReference]
 
 
 @dataclass(frozen=True)
-class FlowProfile:
-    """A payload flow event: rate points [(time_from_start_s, rate_kg_s)] from ``t_s``."""
-
-    t_s: float
-    points: tuple[tuple[float, float], ...]
-
-    def active_span(self) -> Optional[tuple[float, float]]:
-        """(start, end) absolute times of mass release, s; end inf if the rate is held > 0.
-
-        None if the profile never releases anything.
-        """
-        times = [p[0] for p in self.points]
-        rates = [p[1] for p in self.points]
-        start = None
-        for i, rate in enumerate(rates):
-            nxt = rates[i + 1] if i + 1 < len(rates) else rate  # held after the last point
-            if rate > 0.0 or nxt > 0.0:
-                start = times[i]
-                break
-        if start is None:
-            return None
-        if rates[-1] > 0.0:
-            return self.t_s + start, math.inf
-        last_positive = max(i for i, r in enumerate(rates) if r > 0.0)
-        return self.t_s + start, self.t_s + times[last_positive + 1]
-
-
-@dataclass(frozen=True)
 class RunSignals:
     """Everything the metrics need from one run.
 
@@ -203,8 +177,8 @@ class RunSignals:
         Ground-truth external force (F, 3), N, world.
     force_event_times_s : tuple of float
         Effective times of ``/quad/disturbance/force`` commands, s.
-    flows : tuple of FlowProfile
-        Payload flow events.
+    flows : tuple of quad_sim.plant.payload.FlowProfile
+        Payload flow events the plant accepted (the plant's own profile type).
     drop_times_s : tuple of float
         Effective times of ``/quad/payload/drop`` commands (used only when
         there is no true mass to detect drops from), s.

@@ -79,8 +79,9 @@ from quad_common.rotations import quaternion_to_euler
 from quad_sim.analysis import metrics
 from quad_sim.bag.reader import (BagCorruptError, MessageDeserializationError,
                                  UnknownMessageTypeError, UnsupportedBagError, open_bag)
-from quad_sim.analysis.metrics import (FlowProfile, MetricsInputError, PoseReference, RunMetrics,
+from quad_sim.analysis.metrics import (MetricsInputError, PoseReference, RunMetrics,
                                        RunSignals, Series, TrajectoryReference)
+from quad_sim.plant.payload import FlowProfile, FlowProfileError
 
 REPORT_FORMAT = 'quad_sim.bag_report/1'
 PROG = 'bag_report'
@@ -288,7 +289,10 @@ def load_run(bag_path: str | Path, label: Optional[str] = None) -> RunData:
         elif topic == SETPOINT_TRAJECTORY:
             programs.append(TrajectoryReference(t, *payload))
         elif topic == PAYLOAD_FLOW:
-            flows.append(FlowProfile(t, payload))
+            try:
+                flows.append(FlowProfile(t, payload))
+            except FlowProfileError:
+                pass        # the simulator refused it too: nothing was released
         elif topic == PAYLOAD_DROP:
             drops.append(t)
         else:

@@ -35,6 +35,7 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -165,6 +166,26 @@ class FlowProfile:
     def constant(cls, start_time_s: float, rate_kg_s: float) -> 'FlowProfile':
         """Constant rate from ``start_time_s`` on."""
         return cls(start_time_s, ((0.0, rate_kg_s),))
+
+    def active_span(self) -> Optional[tuple[float, float]]:
+        """(start, end) absolute times of mass release, s; end inf if the rate is held > 0.
+
+        None if the profile never releases anything (what the metrics'
+        spraying windows are).
+        """
+        rates, taus = self._rates, self._taus
+        start = None
+        for i, rate in enumerate(rates):
+            following = rates[i + 1] if i + 1 < len(rates) else rate  # held after the last
+            if rate > 0.0 or following > 0.0:
+                start = taus[i]
+                break
+        if start is None:
+            return None
+        if rates[-1] > 0.0:
+            return self.start_time_s + start, math.inf
+        last_positive = max(i for i, r in enumerate(rates) if r > 0.0)
+        return self.start_time_s + start, self.start_time_s + taus[last_positive + 1]
 
     def _locate(self, tau: float) -> int:
         """Index of the segment holding ``tau`` (>= taus[0])."""
