@@ -157,10 +157,13 @@ def test_reference_from_poses_and_a_trajectory():
     np.testing.assert_allclose(mid[0], [0, 0, 1])
 
 
-def test_reference_without_velocities_is_piecewise_linear():
+def test_reference_without_velocities_stops_at_each_point_as_the_controller_flies_it():
+    """Zero tangents: the cubic Hermite h01(s) = 3 s^2 - 2 s^3 between the two points."""
     traj = TrajectoryReference(0.0, (0.0, 2.0), ((0.0, 0.0, 0.0), (2.0, 4.0, 6.0)))
     ref = metrics.reference_positions(np.array([0.5, 1.0, 3.0]), [traj])
-    np.testing.assert_allclose(ref, [[0.5, 1.0, 1.5], [1.0, 2.0, 3.0], [2.0, 4.0, 6.0]])
+    h01 = 3 * 0.25**2 - 2 * 0.25**3                        # s = 0.5 s / 2 s
+    np.testing.assert_allclose(ref, [[2.0 * h01, 4.0 * h01, 6.0 * h01], [1.0, 2.0, 3.0],
+                                     [2.0, 4.0, 6.0]], rtol=0, atol=1e-12)
 
 
 # -- mass changes ----------------------------------------------------------------------

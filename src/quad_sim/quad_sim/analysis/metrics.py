@@ -138,9 +138,9 @@ class TrajectoryReference:
         Time from start of each point, strictly increasing, >= 0.
     positions_m : (K, 3) tuple, m, world
     velocities_m_s : (K, 3) tuple or None, m/s, world
-        With velocities the reference is the cubic Hermite spline through the
-        points (as the position controller's reference generator builds it),
-        without them piecewise linear.
+        The tangents of the cubic Hermite the position controller's reference
+        generator flies through the points (None: zero, as the controller
+        takes a message without velocities).
     """
 
     t_s: float
@@ -483,65 +483,20 @@ def step_response(t_s, y, reference: float, t_step_s: float, t_end_s: Optional[f
 
 
 # -- reference ---------------------------------------------------------------------------
-def _hermite(t_rel, knots, pos, vel) -> np.ndarray:
-    """Cubic Hermite interpolation of (K, 3) knots at times ``t_rel`` (clamped to the knots)."""
-    t_rel = np.clip(t_rel, knots[0], knots[-1])
-    i = np.clip(np.searchsorted(knots, t_rel, side='right') - 1, 0, len(knots) - 2)
-    h = (knots[i + 1] - knots[i])[:, None]
-    s = ((t_rel - knots[i])[:, None]) / h
-    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-    return h00 * pos[i] + h10 * h * vel[i] + h01 * pos[i + 1] + h11 * h * vel[i + 1]
-
-
-def _trajectory_knots(program: TrajectoryReference, before_pos, before_vel):
-    """Knots (relative times, positions, velocities or None) with the start prepended.
-
-    As the controller's reference generator does: a trajectory whose first
-    point is later than its start begins from the reference as it was.
-    """
-    knots = np.asarray(program.times_s, dtype=float)
-    pos = np.asarray(program.positions_m, dtype=float).reshape(-1, 3)
-    vel = (None if program.velocities_m_s is None
-           else np.asarray(program.velocities_m_s, dtype=float).reshape(-1, 3))
-    if knots[0] > 0.0 and np.all(np.isfinite(before_pos)):
-        knots = np.concatenate(([0.0], knots))
-        pos = np.vstack((before_pos, pos))
-        if vel is not None:
-            vel = np.vstack((before_vel, vel))
-    return knots, pos, vel
-
-
-def _evaluate_program(program: ReferenceProgram, t_abs: np.ndarray, before_pos, before_vel
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Reference position and velocity (n, 3) of one program at absolute times."""
-    n = t_abs.size
-    if isinstance(program, PoseReference):
-        return (np.tile(np.asarray(program.position_m, dtype=float), (n, 1)), np.zeros((n, 3)))
-    knots, pos, vel = _trajectory_knots(program, before_pos, before_vel)
-    t_rel = t_abs - program.t_s
-    if len(knots) == 1:
-        return np.tile(pos[0], (n, 1)), np.zeros((n, 3))
-    after = t_rel >= knots[-1]
-    if vel is None:
-        out = np.column_stack([np.interp(t_rel, knots, pos[:, k]) for k in range(3)])
-        seg = np.clip(np.searchsorted(knots, t_rel, side='right') - 1, 0, len(knots) - 2)
-        velocity = (pos[seg + 1] - pos[seg]) / (knots[seg + 1] - knots[seg])[:, None]
-    else:
-        out = _hermite(t_rel, knots, pos, vel)
-        # Only needed where the next program takes over: a central difference is enough.
-        eps = 1e-6
-        velocity = (_hermite(t_rel + eps, knots, pos, vel)
-                    - _hermite(t_rel - eps, knots, pos, vel)) / (2 * eps)
-    velocity[after] = 0.0  # held after the last point
-    return out, velocity
+#: The metrics measure against what the controller would fly, not against its flight box.
+_UNBOUNDED_BOX = dict(box_min_x_m=-1e9, box_max_x_m=1e9, box_min_y_m=-1e9, box_max_y_m=1e9,
+                      box_min_z_m=-1e9, box_max_z_m=1e9)
 
 
 def reference_positions(t_s, programs: Sequence[ReferenceProgram]) -> np.ndarray:
     """The position reference at times ``t_s`` from pose setpoints and trajectories.
 
-    The latest program started at or before each time is in effect; a pose
-    holds its position, a trajectory follows its points and holds the last.
+    Sampled from the position controller's own reference generator
+    (:class:`ib_position_controller.reference.ReferenceGenerator`, the
+    compiled reference the controller flies), given the programs in start
+    order: a pose holds its position; a trajectory follows its points as
+    the cubic Hermite through their positions and velocities (zero where a
+    message gave none), from the reference as it was, and holds the last.
 
     Parameters
     ----------
@@ -553,18 +508,24 @@ def reference_positions(t_s, programs: Sequence[ReferenceProgram]) -> np.ndarray
     (N, 3) ndarray, m, world
         NaN before the first program.
     """
+    from ib_position_controller.reference import (ReferenceGenerator, ReferenceParams,
+                                                  TrajectoryPoint)
     t = np.asarray(t_s, dtype=float)
     out = np.full((t.size, 3), np.nan)
     ordered = sorted(programs, key=lambda p: p.t_s)
-    before_pos, before_vel = np.full(3, np.nan), np.zeros(3)
+    generator = ReferenceGenerator(ReferenceParams(**_UNBOUNDED_BOX))
     for k, program in enumerate(ordered):
+        if isinstance(program, PoseReference):
+            generator.set_pose(program.position_m)
+        else:
+            velocities = program.velocities_m_s or ((0.0, 0.0, 0.0),) * len(program.times_s)
+            generator.set_trajectory([TrajectoryPoint(time_s, position, velocity)
+                                      for time_s, position, velocity in
+                                      zip(program.times_s, program.positions_m, velocities)],
+                                     program.t_s)
         until = ordered[k + 1].t_s if k + 1 < len(ordered) else math.inf
-        sel = (t >= program.t_s) & (t < until)
-        if np.any(sel):
-            out[sel] = _evaluate_program(program, t[sel], before_pos, before_vel)[0]
-        if math.isfinite(until):
-            p, v = _evaluate_program(program, np.array([until]), before_pos, before_vel)
-            before_pos, before_vel = p[0], v[0]
+        for i in np.flatnonzero((t >= program.t_s) & (t < until)):
+            out[i] = generator.sample(float(t[i])).position_m
     return out
 
 
