@@ -314,7 +314,7 @@ def load_run(bag_path: str | Path, label: Optional[str] = None) -> RunData:
         tracking_errors=tracking,
         true_force=_series(rows[TRUE_DISTURBANCE], 3),
         force_event_times_s=tuple(sorted(forces)),
-        flows=tuple(sorted(flows, key=lambda f: f.t_s)),
+        flows=tuple(sorted(flows, key=lambda f: f.start_time_s)),
         drop_times_s=tuple(sorted(drops)),
         reference=reference,
     )
