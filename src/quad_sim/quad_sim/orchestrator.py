@@ -871,6 +871,8 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
     def watch(sim: NodeProcess, wall_limit: float) -> None:
         """Until the simulator exits: restart or fail dead and silent nodes, show progress."""
         while sim.process.poll() is None:
+            if STOP.requested:          # a live session's Ctrl-C, taken here, between spins
+                raise KeyboardInterrupt
             for name in list(processes):
                 code = processes[name].process.poll()
                 if code is None or name == 'quad_sim' or name in ended:
@@ -930,6 +932,9 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
         wall_limit = (math.inf if endless else
                       time.monotonic() + max(600.0, 60.0 * duration_s) if mode == 'lockstep'
                       else time.monotonic() + duration_s + 60.0)
+        # A live session defers Ctrl-C to the loop: raised inside an rclpy take, the
+        # KeyboardInterrupt comes out as a RuntimeError ("Unable to convert call argument").
+        STOP.deferred = live
         try:
             watch(sim, wall_limit)
         except KeyboardInterrupt:
@@ -941,6 +946,8 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
             interrupted = True
         else:
             interrupted = False
+        finally:
+            STOP.deferred = STOP.requested = False      # stopping the nodes: Ctrl-C at once
         if not interrupted:
             progress.update(watcher.sim_time_s, force=True)
             if sim.process.returncode != 0:
@@ -1178,7 +1185,20 @@ def run(args: argparse.Namespace, stream=sys.stdout) -> int:
     return exit_status(reports, args.fail_on_criteria, stream)
 
 
+class _StopRequest:
+    """Ctrl-C / SIGTERM: raised at once, or, while ``deferred``, noted for the watch loop."""
+
+    deferred = False
+    requested = False
+
+
+STOP = _StopRequest()
+
+
 def _interrupt(signum, frame) -> None:
+    if STOP.deferred:
+        STOP.requested = True
+        return
     raise KeyboardInterrupt
 
 
@@ -1260,6 +1280,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     # SIGTERM (a process manager, `kill`) ends a run like Ctrl-C: nodes stopped,
     # the bag closed; a live session also writes its report.
     signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)
     try:
         return run(args, sys.stdout)     # the stdout of now, not of import time
     except ConfigError as exc:
