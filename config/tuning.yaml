@@ -102,15 +102,19 @@ tuning:
         angle: {kp: [2.0, 100.0], ki: [0.0, 60.0]}
         rate: {kp: [0.1, 8.0], ki: [0.0, 10.0], kd: [0.0, 0.1]}
   # The flight stage (`tune_gains --stage flight`, quad_sim/tuning/flight.py):
-  # the position loop and estimator of each controller set, attitude gains as
-  # its file has them, scored on whole scenarios on the batch engine, judged
-  # on the truth. Both sets fly the same flights, conditions, noise seeds,
-  # cost and (with the search section above) budget.
+  # every gain of each controller set in one search, the attitude cascade
+  # with the position loop and estimator it serves, scored on whole scenarios
+  # on the batch engine, judged on the truth. Both sets fly the same flights,
+  # conditions, noise seeds, cost and (with the search section above) budget.
   flight:
     # Sensor noise, latency, rotor lag and model mismatch are what bound the
     # gains: with perfect state feedback every gain runs to its bound.
     conditions: realistic
     noise_seeds: [1, 2]           # each flight once per seed; terms averaged
+    # The same flights once more under ideal conditions, their cost times
+    # this added: tuned under realistic alone, the fo_ib winner moved 16 mm per
+    # drop under ideal (the paper's bound is 10; hand-set gains 5.5 mm).
+    ideal_weight: 1.0
     settle_s: 8.0                 # take-off over: deviation, path, chatter from here
     # Weights: one unit of cost for a requirement-sized figure: 1 m s^2 of
     # take-off ITAE (a (1, 1, 1) m step settled in about 1.5 s), 10 mm per
@@ -124,6 +128,7 @@ tuning:
       - {scenario: airdrop, duration_s: 80.0, term: drop_deviation, weight: 100.0}
       - {scenario: disturbance, duration_s: 40.0, term: disturbance_deviation, weight: 20.0}
       - {scenario: rectangle, duration_s: 30.0, term: path_error, weight: 20.0}
+      - {scenario: spiral, duration_s: 30.0, term: path_error, weight: 20.0}
     penalties:
       # Per N of std of the thrust command's tick-to-tick change: the
       # realistic sensor noise through a high-gain loop into the rotors
@@ -134,10 +139,34 @@ tuning:
       max_error_m: 3.0
     # Ranges per set, node and parameter (node parameter names); a name
     # instead of a range ties the parameter to that one (y flies x's gains,
-    # as the PID's x and y share theirs). Wide enough to contain each other's
-    # PID equivalents (Kp = sigma + 1 + c c', Ki = sigma c', Kd = c + c').
+    # as the PID's x and y share theirs; pitch flies roll's, Ix = Iy).
+    # Position: wide enough to contain each other's PID equivalents
+    # (Kp = sigma + 1 + c c', Ki = sigma c', Kd = c + c'). Attitude: the same
+    # ranges for a gain both cascades have; around the bandwidth-designed
+    # defaults (rate loop 72 rad/s) up to 3x their rate-loop kp, past which
+    # realistic latency and rotor lag made both limit-cycle (docs/conditions.md).
+    # Parameters not listed keep the set's file.
     bounds:
       fo_ib:
+        attitude_controller:
+          fopid.roll_angle.kp: [2.0, 40.0]
+          fopid.roll_angle.ki: [0.0, 40.0]
+          fopid.roll_angle.lambda: [0.05, 1.5]
+          fopid.roll_rate.kp: [0.05, 1.5]
+          fopid.roll_rate.kd: [0.0, 0.02]
+          fopid.roll_rate.mu: [0.05, 1.5]
+          fopid.yaw_angle.kp: [1.0, 30.0]
+          fopid.yaw_angle.ki: [0.0, 20.0]
+          fopid.yaw_angle.lambda: [0.05, 1.5]
+          fopid.yaw_rate.kp: [0.05, 2.5]
+          fopid.yaw_rate.kd: [0.0, 0.04]
+          fopid.yaw_rate.mu: [0.05, 1.5]
+          fopid.pitch_angle.kp: fopid.roll_angle.kp
+          fopid.pitch_angle.ki: fopid.roll_angle.ki
+          fopid.pitch_angle.lambda: fopid.roll_angle.lambda
+          fopid.pitch_rate.kp: fopid.roll_rate.kp
+          fopid.pitch_rate.kd: fopid.roll_rate.kd
+          fopid.pitch_rate.mu: fopid.roll_rate.mu
         position_controller:
           ib.c7: [0.5, 20.0]
           ib.c8: [0.5, 60.0]
@@ -154,6 +183,22 @@ tuning:
         mass_estimator:
           lyapunov.gamma: [1.0, 100.0]
       pid:
+        attitude_controller:
+          pid.roll_angle.kp: [2.0, 40.0]
+          pid.roll_angle.ki: [0.0, 40.0]
+          pid.roll_rate.kp: [0.05, 1.5]
+          pid.roll_rate.ki: [0.0, 5.0]
+          pid.roll_rate.kd: [0.0, 0.02]
+          pid.yaw_angle.kp: [1.0, 30.0]
+          pid.yaw_angle.ki: [0.0, 20.0]
+          pid.yaw_rate.kp: [0.05, 2.5]
+          pid.yaw_rate.ki: [0.0, 5.0]
+          pid.yaw_rate.kd: [0.0, 0.04]
+          pid.pitch_angle.kp: pid.roll_angle.kp
+          pid.pitch_angle.ki: pid.roll_angle.ki
+          pid.pitch_rate.kp: pid.roll_rate.kp
+          pid.pitch_rate.ki: pid.roll_rate.ki
+          pid.pitch_rate.kd: pid.roll_rate.kd
         position_controller:
           pid.kp_z: [1.0, 400.0]
           pid.ki_z: [0.0, 400.0]

@@ -15,7 +15,7 @@ from quad_common.param_spec import load_node_parameters
 from ib_position_controller.pid_position import PidPositionGains
 
 from quad_sim.tuning import cli
-from quad_sim.tuning.config import load_tuning_config
+from quad_sim.tuning.config import load_tuning_config, with_conditions
 from quad_sim.analysis.metrics import detect_drops
 from quad_sim.tuning.flight import FlightObjective, flight_term, hand_set_candidate, \
     ib_equivalent_pid
@@ -34,10 +34,16 @@ def _write(tmp_path: Path, edit) -> Path:
 def _short(flight: dict) -> None:
     """Two short flights, one noise seed: a drop at 10 s, a path from 0 s."""
     flight['noise_seeds'] = [3]
+    flight['ideal_weight'] = 0.0
     flight['settle_s'] = 6.0
     flight['flights'] = [
         {'scenario': 'airdrop', 'duration_s': 12.0, 'term': 'drop_deviation', 'weight': 100.0},
         {'scenario': 'rectangle', 'duration_s': 8.0, 'term': 'path_error', 'weight': 20.0}]
+
+
+def _range(space, name: str) -> tuple[float, float]:
+    k = space.names.index(name)
+    return space.lower[k], space.upper[k]
 
 
 @pytest.fixture(scope='module')
@@ -50,9 +56,24 @@ def test_shipped_flight_section_ties_y_to_x_and_names_node_parameters():
     assert cfg.conditions == 'realistic' and len(cfg.noise_seeds) >= 2
     fo, pid = cfg.spaces['fo_ib'], cfg.spaces['pid']
     assert 'mass_estimator/lyapunov.gamma' in fo.names
-    assert all(name.startswith('position_controller/pid.') for name in pid.names)
+    # One search per set: its attitude cascade with its position loop.
+    assert {name.split('/')[0] for name in fo.names} == {
+        'attitude_controller', 'position_controller', 'mass_estimator'}
+    assert all(name.startswith(('attitude_controller/pid.', 'position_controller/pid.'))
+               for name in pid.names)
     assert cfg.ties['fo_ib']['position_controller/ib.c11'] == 'position_controller/ib.c9'
     assert 'position_controller/ib.c11' not in fo.names
+    assert cfg.ties['pid']['attitude_controller/pid.pitch_rate.kd'] == \
+        'attitude_controller/pid.roll_rate.kd'
+    # A gain both cascades have gets the same range in both.
+    for leaf in ('roll_angle.kp', 'roll_angle.ki', 'roll_rate.kp', 'roll_rate.kd',
+                 'yaw_rate.kp'):
+        assert _range(fo, f'attitude_controller/fopid.{leaf}') == \
+            _range(pid, f'attitude_controller/pid.{leaf}')
+    # Two flights score a path: each keeps its own figure.
+    assert [f.label for f in cfg.flights if f.term == 'path_error'] == [
+        'path_error/rectangle', 'path_error/spiral']
+    assert cfg.ideal_weight > 0
 
 
 @pytest.mark.parametrize('edit, key', [
@@ -63,6 +84,11 @@ def test_shipped_flight_section_ties_y_to_x_and_names_node_parameters():
     (lambda f: f['bounds']['fo_ib']['position_controller'].update({'ib.c12': 'ib.c13'}),
      'tuning.flight.bounds.fo_ib.position_controller.ib.c12'),
     (lambda f: f.update(noise_seeds=[1, 1]), 'tuning.flight.noise_seeds'),
+    (lambda f: f.update(ideal_weight=-1.0), 'tuning.flight.ideal_weight'),
+    (lambda f: f['flights'].append(dict(f['flights'][0])), 'tuning.flight.flights'),
+    (lambda f: f['bounds']['pid']['attitude_controller'].update(
+        {'pid.roll_rate.mu': [0.1, 1.0]}),
+     'tuning.flight.bounds.pid.attitude_controller.pid.roll_rate.mu'),
     (lambda f: f['penalties'].update(max_error_m=0.0), 'tuning.flight.penalties.max_error_m'),
 ])
 def test_a_bad_flight_section_is_refused_naming_the_key(tmp_path, edit, key):
@@ -133,6 +159,38 @@ def test_a_candidate_s_cost_does_not_depend_on_its_batch(short_config):
     assert rows.terms['drop_deviation'][0] > 3 * rows.terms['drop_deviation'][1]
 
 
+def test_the_attitude_gains_are_part_of_the_flight(short_config):
+    fo = FlightObjective('fo_ib', short_config)
+    x = fo.current_vector()
+    shipped = load_node_parameters(config_dir() / 'fo_ib.yaml', '/quad/attitude_controller')
+    values = fo.node_values(x)['attitude_controller']
+    assert values['fopid.roll_angle.ki'] == shipped['fopid.roll_angle.ki']
+    assert values['fopid.pitch_rate.mu'] == values['fopid.roll_rate.mu']      # tied
+    stiff = x.copy()
+    stiff[fo.space.names.index('attitude_controller/fopid.roll_rate.kp')] = 1.5
+    rows = fo.evaluate(np.stack([x, stiff]))
+    # A 3x stiffer roll rate loop flies another flight: more thrust-to-torque chatter.
+    assert rows.cost[0] != rows.cost[1]
+    assert rows.chatter_n[1] > rows.chatter_n[0]
+
+
+def test_ideal_weight_adds_the_same_flights_flown_under_ideal(tmp_path, short_config):
+    def edit(flight):
+        _short(flight)
+        flight['ideal_weight'] = 0.5
+
+    config = load_tuning_config(_write(tmp_path, edit), load_vehicle())
+    both = FlightObjective('pid', config)
+    realistic = FlightObjective('pid', short_config)
+    ideal = FlightObjective('pid', with_conditions(config, 'ideal'))
+    x = both.current_vector()[None, :]
+    mixed, alone, perfect = both.evaluate(x), realistic.evaluate(x), ideal.evaluate(x)
+    assert mixed.cost[0] == alone.cost[0] + 0.5 * perfect.cost[0]
+    assert mixed.row(0)['ideal'] == perfect.row(0)
+    assert mixed.terms['drop_deviation'][0] == alone.terms['drop_deviation'][0]
+    assert perfect.ideal is None          # under ideal, ideal is not flown twice
+
+
 def test_a_diverging_candidate_is_counted_and_costs_the_penalty(short_config):
     pid = FlightObjective('pid', short_config)
     # Integral gain 400 against a stiffness of 1: the altitude loop is unstable.
@@ -164,14 +222,18 @@ def test_tune_gains_flight_stage_writes_loadable_files_and_the_fairness_check(tm
     assert 'fairness: the tuned PID' in text
     for controller, winner in data['winners'].items():
         path = out / f'flight_gains_{controller}.yaml'
-        values = load_node_parameters(path, '/quad/position_controller')
+        sections = {node: load_node_parameters(path, f'/quad/{node}')
+                    for node in ('attitude_controller', 'position_controller',
+                                 'mass_estimator')}
+        # The file is the set's whole file: the cascade it was tuned with, every gain.
+        assert sections['attitude_controller']['controller'] == (
+            'fopid' if controller == 'fo_ib' else 'pid')
+        flat = {k: v for values in sections.values() for k, v in values.items()}
+        assert set(winner['parameters']) <= set(flat)
         for name, value in winner['parameters'].items():
-            if name.startswith(('ib.', 'pid.')):
-                assert values[name] == pytest.approx(value, rel=1e-5)
+            assert flat[name] == pytest.approx(value, rel=1e-5)
         # Re-flying what the file says gives the reported cost.
         objective = FlightObjective(controller, short_config)
-        flat = {**values, **(load_node_parameters(path, '/quad/mass_estimator')
-                             if controller == 'fo_ib' else {})}
         x = objective.space.vector({dim: flat[dim.split('/', 1)[1]]
                                     for dim in objective.space.names})
         assert objective.evaluate(x[None, :]).cost[0] == pytest.approx(

@@ -16,9 +16,10 @@ Usage::
 the tuning file's (``experiment.conditions``, default ``ideal``, for the
 attitude stage; ``flight.conditions``, ``realistic``, for the flight stage).
 
-``--stage flight`` tunes the position loop and estimator of the controller
-sets ``fo_ib`` and ``pid`` (attitude gains as their files have them) on
-whole scenarios (:mod:`quad_sim.tuning.flight`), with the same algorithms,
+``--stage flight`` tunes every gain of the controller sets ``fo_ib`` and
+``pid`` that ``tuning.flight.bounds`` lists (the shipped file: the attitude
+cascade, the position loop and the estimator, in one search) on whole
+scenarios (:mod:`quad_sim.tuning.flight`), with the same algorithms,
 budget, seeds and cost for both, and writes ``flight_gains_<set>.yaml``
 (``run_scenario --params-file``) and a fairness check: the tuned PID against
 a PID hand-set to the backstepping gains' PID equivalents.
@@ -449,12 +450,20 @@ def _flight_figures(row: dict) -> str:
              'drop_deviation': ('drop', 1e3, '.1f', 'mm'),
              'disturbance_deviation': ('disturbance', 1e3, '.1f', 'mm'),
              'path_error': ('path RMS', 1e3, '.1f', 'mm')}
-    parts = [f'{label} {scale * row[term]:{spec}} {unit}'
-             for term, (label, scale, spec, unit) in words.items() if term in row]
+    parts = []
+    for key, value in row.items():        # a flight's label: TERM or TERM/SCENARIO
+        term, _, scenario = key.partition('/')
+        if term in words:
+            label, scale, spec, unit = words[term]
+            parts.append(f'{label}{" " + scenario if scenario else ""} '
+                         f'{scale * value:{spec}} {unit}')
     parts += [f'thrust chatter {row["chatter_n"]:.2f} N',
               f'{row["tilt_limit_s"]:.2f} s at the tilt limit', f'{row["diverged"]} diverged']
     if math.isfinite(row.get('mass_error', math.nan)):
         parts.append(f'm-hat {100 * row["mass_error"]:.1f} % off at a flight\'s end (worst)')
+    if 'ideal' in row:
+        parts.append(f'[under ideal, in the cost: {row["ideal"]["cost"]:.4g}: '
+                     f'{_flight_figures(row["ideal"])}]')
     return ', '.join(parts)
 
 
@@ -501,7 +510,7 @@ def write_flight_report(out: Path, command: str, config: TuningConfig, jobs: lis
         ideal = _objective(controller, config.source, 'ideal', 'flight').evaluate(x).row(0)
         shipped = data['summary'][controller]['current_config']['cost']
         verdict = versus_shipped(tuned['cost'], shipped, objective.params_path.name)
-        header = [f'position loop and estimator of the {controller} set: the best of '
+        header = [f'gains of the {controller} set: the best of '
                   'tune_gains --stage flight.', verdict, f'Command: {command}',
                   f'Winner: {job.algorithm}, seed {job.seed}, {result.evaluations} evaluations; '
                   f'cost {tuned["cost"]:.6g} under {flight.conditions} ({ideal["cost"]:.6g} '
@@ -580,7 +589,7 @@ def _parser() -> argparse.ArgumentParser:
         'baseline with the same budget) on the ITAE criterion with metaheuristics.')
     p.add_argument('--stage', default='attitude', choices=STAGES,
                    help='attitude: the cascades on attitude experiments (default); flight: '
-                   'the position loop and estimator of each set on whole scenarios')
+                   'every gain tuning.flight.bounds lists of each set, on whole scenarios')
     p.add_argument('--algorithm', default='all', choices=[*ALGORITHMS, 'all'],
                    help='optimiser, or all of them (default: all)')
     p.add_argument('--budget', type=int, default=None,

@@ -219,6 +219,16 @@ class PenaltyConfig:
 SETS = ('fo_ib', 'pid')
 #: What a flight of the flight stage scores (quad_sim.tuning.flight).
 FLIGHT_TERMS = ('takeoff_itae', 'drop_deviation', 'disturbance_deviation', 'path_error')
+#: The nodes whose parameters the flight stage may tune, in this order.
+FLIGHT_NODES = ('attitude_controller', 'position_controller', 'mass_estimator')
+
+
+def flight_node_modules():
+    """The parameter modules of :data:`FLIGHT_NODES` (``NODE_NAME``, ``PARAMETERS``)."""
+    from fo_attitude_controller import parameters as attitude_parameters
+    from ib_position_controller import stage as position_stage
+    from mass_estimator import stage as estimator_stage
+    return attitude_parameters, position_stage, estimator_stage
 
 
 @dataclass(frozen=True)
@@ -235,17 +245,25 @@ class FlightSpec:
         One of :data:`FLIGHT_TERMS`, the figure this flight contributes.
     weight : float
         Per unit of the term (m s^2 for ``takeoff_itae``, m otherwise).
+    label : str
+        The key of its figure in the reports: the term, or ``term/scenario``
+        when flights share a term (``path_error/rectangle``, ``path_error/spiral``).
     """
 
     scenario: str
     duration_s: float
     term: str
     weight: float
+    label: str = ''
 
 
 @dataclass(frozen=True)
 class FlightConfig:
-    """The flight stage: position loop and estimator tuned on whole scenarios.
+    """The flight stage: a controller set's gains tuned on whole scenarios.
+
+    The position loop and estimator, and with bounds for the
+    ``attitude_controller`` node the attitude cascade with them (one joint
+    search).
 
     Attributes
     ----------
@@ -254,6 +272,11 @@ class FlightConfig:
     noise_seeds : tuple of int
         Every flight is flown once per seed (the sensor noise's); the terms
         are averaged over them.
+    ideal_weight : float
+        With ``conditions`` other than ideal: every flight is also flown once
+        under ``ideal``, and that cost (terms and penalties) times this weight
+        is added, so that a winner keeps the paper's criteria under the
+        paper's assumptions too (0: not flown).
     settle_s : float, s
         The take-off is over: deviation, path and chatter figures start here.
     flights : tuple of FlightSpec
@@ -276,6 +299,7 @@ class FlightConfig:
 
     conditions: str
     noise_seeds: tuple[int, ...]
+    ideal_weight: float
     settle_s: float
     flights: tuple[FlightSpec, ...]
     chatter_per_n: float
@@ -498,10 +522,7 @@ def _space(source: str, key: str, controller: str, data: Any,
 
 
 def _flight(s: _Section) -> FlightConfig:
-    from ib_position_controller import stage as position_stage
-    from mass_estimator import stage as estimator_stage
-
-    known = {f'{module.NODE_NAME}/{spec.name}' for module in (position_stage, estimator_stage)
+    known = {f'{module.NODE_NAME}/{spec.name}' for module in flight_node_modules()
              for spec in module.PARAMETERS}
     seeds = s.data.get('noise_seeds', [1])
     if not (isinstance(seeds, list) and seeds and len(set(seeds)) == len(seeds) and
@@ -526,6 +547,12 @@ def _flight(s: _Section) -> FlightConfig:
                               f'{", ".join(FLIGHT_TERMS)}, got {term!r}')
         flights.append(FlightSpec(scenario, f.number('duration_s', 0.0, 600.0, open_low=True),
                                   term, f.number('weight', 0.0, 1e6)))
+    shared = {f.term for f in flights if sum(g.term == f.term for g in flights) > 1}
+    flights = [replace(f, label=f'{f.term}/{f.scenario}' if f.term in shared else f.term)
+               for f in flights]
+    if len({f.label for f in flights}) < len(flights):
+        raise ConfigError(s.source, s.sub('flights'), 'two flights of one scenario score '
+                          'the same term')
     penalties = s.child('penalties', ('chatter_per_n', 'tilt_limit_per_s', 'diverged',
                                       'max_error_m'))
     bounds = s.child('bounds', SETS)
@@ -533,9 +560,9 @@ def _flight(s: _Section) -> FlightConfig:
     for name in SETS:
         if not bounds.has(name):
             continue
-        nodes = bounds.child(name, ('position_controller', 'mass_estimator'))
+        nodes = bounds.child(name, FLIGHT_NODES)
         names, lower, upper, tied = [], [], [], {}
-        for node in ('position_controller', 'mass_estimator'):
+        for node in FLIGHT_NODES:
             if not nodes.has(node):
                 continue
             leaves = nodes.child(node, tuple(p.split('/', 1)[1] for p in sorted(known)
@@ -561,6 +588,7 @@ def _flight(s: _Section) -> FlightConfig:
         raise ConfigError(s.source, bounds.key, f'give bounds for {" and/or ".join(SETS)}')
     return FlightConfig(
         conditions=_conditions(s), noise_seeds=tuple(seeds),
+        ideal_weight=s.number('ideal_weight', 0.0, 1e6, 0.0),
         settle_s=s.number('settle_s', 0.0, 600.0), flights=tuple(flights),
         chatter_per_n=penalties.number('chatter_per_n', 0.0, 1e9, 0.0),
         tilt_limit_per_s=penalties.number('tilt_limit_per_s', 0.0, 1e9, 0.0),
@@ -626,7 +654,8 @@ def load_tuning_config(path: Path | str | None = None, vehicle=None) -> TuningCo
               for c in CONTROLLERS if bounds.has(c)}
     if not spaces:
         raise ConfigError(source, bounds.key, f'give bounds for {" and/or ".join(CONTROLLERS)}')
-    flight = _flight(t.child('flight', ('conditions', 'noise_seeds', 'settle_s', 'flights',
-                                        'penalties', 'bounds'))) if t.has('flight') else None
+    flight = _flight(t.child('flight', (
+        'conditions', 'noise_seeds', 'ideal_weight', 'settle_s', 'flights', 'penalties',
+        'bounds'))) if t.has('flight') else None
     return TuningConfig(source, experiment, penalties, search.integer('budget', 1),
                         search.integer('runs', 1), algorithm_params, spaces, flight)

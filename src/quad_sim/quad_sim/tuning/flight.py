@@ -53,12 +53,11 @@ from quad_sim.conditions import load_conditions
 from quad_sim.engine import BatchRun, OfflineRun
 from quad_sim.engine.offline import params_file
 from quad_sim.scenario import load_scenario
-from quad_sim.tuning.config import FLIGHT_TERMS, FlightConfig, TuningConfig
+from quad_sim.tuning.config import (FLIGHT_NODES, FLIGHT_TERMS, FlightConfig, TuningConfig,
+                                    flight_node_modules)
 
 #: Tilt within this of the limit counts as at the limit, rad.
 _TILT_LIMIT_MARGIN_RAD = 1e-3
-#: The nodes whose parameters this stage tunes.
-_NODES = ('position_controller', 'mass_estimator')
 
 
 @dataclass
@@ -73,6 +72,10 @@ class FlightEvaluation:
     #: Worst |m_hat - m| / m over the last second of a flight (NaN: no estimator);
     #: reported, not in the cost (both sets are judged on how they fly).
     mass_error: Optional[np.ndarray] = None
+    #: The same flights under ideal conditions (``ideal_weight`` > 0): their
+    #: cost times ``ideal_weight`` is part of :attr:`cost`; the terms above are
+    #: the conditions' own.
+    ideal: Optional['FlightEvaluation'] = None
 
     def row(self, i: int) -> dict:
         """Candidate ``i``'s figures as plain floats."""
@@ -82,6 +85,8 @@ class FlightEvaluation:
                    diverged=int(self.diverged[i]))
         if self.mass_error is not None and np.isfinite(self.mass_error[i]):
             out['mass_error'] = float(self.mass_error[i])
+        if self.ideal is not None:
+            out['ideal'] = self.ideal.row(i)
         return out
 
 
@@ -147,6 +152,9 @@ class FlightObjective:
         base = load_conditions(self.flight.conditions)
         self._conditions = [replace(base, sensors=replace(base.sensors, seed=seed))
                             for seed in self.flight.noise_seeds]
+        # ideal has no noise: one flight of each, whatever the seeds.
+        self._ideal = ([load_conditions('ideal')] if self.flight.ideal_weight > 0
+                       and self.flight.conditions != 'ideal' else None)
         self._scenarios = {f.scenario: load_scenario(f.scenario, self.vehicle)
                            for f in self.flight.flights}
         self._tilt_max_rad = self._tilt_limit_rad()
@@ -171,14 +179,13 @@ class FlightObjective:
 
     def base_parameters(self) -> dict[str, dict]:
         """The set's file values of the tuned nodes (what a candidate does not change)."""
-        return {node: load_node_parameters(self.params_path, f'/quad/{node}') for node in _NODES}
+        return {node: load_node_parameters(self.params_path, f'/quad/{node}')
+                for node in FLIGHT_NODES}
 
     def current_vector(self) -> np.ndarray:
         """The candidate of the shipped file (a parameter it leaves out: its default)."""
-        from ib_position_controller import stage as position_stage
-        from mass_estimator import stage as estimator_stage
         defaults = {f'{m.NODE_NAME}/{p.name}': p.default
-                    for m in (position_stage, estimator_stage) for p in m.PARAMETERS}
+                    for m in flight_node_modules() for p in m.PARAMETERS}
         base = self.base_parameters()
         values = {dim: base[dim.split('/', 1)[0]].get(dim.split('/', 1)[1], defaults[dim])
                   for dim in self.space.names}
@@ -198,11 +205,20 @@ class FlightObjective:
         correctly rounded (``math.fsum``).
         """
         x = np.atleast_2d(np.asarray(x, dtype=float))
-        n, seeds = x.shape[0], len(self._conditions)
+        evaluation = self._fly(x, self._conditions)
+        if self._ideal is not None:
+            ideal = self._fly(x, self._ideal)
+            evaluation.cost = evaluation.cost + self.flight.ideal_weight * ideal.cost
+            evaluation.ideal = ideal
+        return evaluation
+
+    def _fly(self, x: np.ndarray, conditions_list: list) -> FlightEvaluation:
+        """The figures of ``x`` (n, d) flown under each of ``conditions_list``, averaged."""
+        n, seeds = x.shape[0], len(conditions_list)
         cfg = self.flight
         overrides = [self.node_values(row) for row in x]
         per = {key: [[] for _ in range(n)] for key in ('cost', 'chatter', 'tilt')}
-        terms = {f.term: [[] for _ in range(n)] for f in cfg.flights}
+        terms = {f.label: [[] for _ in range(n)] for f in cfg.flights}
         diverged = np.zeros(n, dtype=int)
         mass_error = np.full(n, np.nan)
         for spec in cfg.flights:
@@ -211,7 +227,7 @@ class FlightObjective:
             batch = BatchRun([OfflineRun(scenario, self.controller, duration_s=spec.duration_s,
                                          vehicle=self.vehicle, schedule=self.schedule,
                                          overrides=overrides[i], conditions=conditions)
-                              for i in range(n) for conditions in self._conditions]).run()
+                              for i in range(n) for conditions in conditions_list]).run()
             t = batch.time_s
             after = t >= cfg.settle_s
             last_second = t >= t[-1] - 1.0
@@ -243,7 +259,7 @@ class FlightObjective:
                 at_limit = np.arccos(np.clip(cos_tilt, -1.0, 1.0)) >= \
                     self._tilt_max_rad - _TILT_LIMIT_MARGIN_RAD
                 per['tilt'][i].append(self.schedule.tick_period_s * int(at_limit.sum()) / seeds)
-                terms[spec.term][i].append(value / seeds)
+                terms[spec.label][i].append(value / seeds)
                 per['cost'][i].append(spec.weight * value / seeds)
         chatter = np.array([math.fsum(c) / len(c) if c else 0.0 for c in per['chatter']])
         tilt = np.array([math.fsum(v) for v in per['tilt']])
