@@ -182,6 +182,11 @@ tuning:
           ib.zeta_y: ib.zeta_x
         mass_estimator:
           lyapunov.gamma: [1.0, 100.0]
+          # Searched by the combinations that fly the Kalman filter instead
+          # (tune_gains --controller fo_ib_kalman, quad_sim.analysis.ablation);
+          # each combination searches only its own estimator's parameters.
+          kalman.process_noise_inv_kg_sqrt_s: [1.0e-4, 2.0e-2]
+          kalman.accel_noise_std_m_s2: [0.05, 5.0]
       pid:
         attitude_controller:
           pid.roll_angle.kp: [2.0, 40.0]

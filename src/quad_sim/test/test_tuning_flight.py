@@ -14,6 +14,7 @@ from quad_common.param_spec import load_node_parameters
 
 from ib_position_controller.pid_position import PidPositionGains
 
+from quad_sim.analysis.ablation import BY_NAME, NO_ADAPTATION_GAMMA, fly, gains_file
 from quad_sim.tuning import cli
 from quad_sim.tuning.config import load_tuning_config, with_conditions
 from quad_sim.analysis.metrics import detect_drops
@@ -238,6 +239,49 @@ def test_tune_gains_flight_stage_writes_loadable_files_and_the_fairness_check(tm
                                     for dim in objective.space.names})
         assert objective.evaluate(x[None, :]).cost[0] == pytest.approx(
             winner['tuned']['cost'], rel=1e-12)
+
+
+def test_a_combination_searches_each_node_within_its_parts_ranges(short_config):
+    def dims(name):
+        space = FlightObjective(name, short_config).space
+        return {dim: _range(space, dim) for dim in space.names}
+
+    fo, pid = dims('fo_ib'), dims('pid')
+    # FOPI/FOPD attitude (fo_ib's ranges) over the PID position loop (pid's).
+    fo_pid = dims('fo_pid')
+    assert fo_pid == {d: b for d, b in {**fo, **pid}.items()
+                      if d.startswith(('attitude_controller/fopid.', 'position_controller/'
+                                       'pid.'))}
+    # Held at the take-off mass: no estimator dimension. Kalman: its own, not gamma.
+    assert not any(d.startswith('mass_estimator/') for d in dims('pid_ib_nominal'))
+    kalman = [d for d in dims('fo_ib_kalman') if d.startswith('mass_estimator/')]
+    assert kalman and all(d.startswith('mass_estimator/kalman.') for d in kalman)
+    assert 'mass_estimator/lyapunov.gamma' in fo
+    assert not any(d.startswith('mass_estimator/kalman.') for d in fo)
+    # Ties follow their node: pitch flies roll in every combination.
+    assert FlightObjective('pid_ib', short_config).ties[
+        'attitude_controller/pid.pitch_angle.kp'] == 'attitude_controller/pid.roll_angle.kp'
+
+
+def test_tune_gains_tunes_an_ablation_combination_and_the_ablation_flies_its_file(
+        tmp_path, short_config):
+    out = tmp_path / 'out'
+    assert cli.main(['--stage', 'flight', '--controller', 'fo_ib_nominal', '--algorithm',
+                     'gwo', '--budget', '10', '--runs', '1', '--jobs', '1', '--quiet',
+                     '--config', short_config.source, '--out', str(out)]) == 0
+    path = out / 'flight_gains_fo_ib_nominal.yaml'
+    assert load_node_parameters(path, '/quad/mass_estimator')['lyapunov.gamma'] == \
+        NO_ADAPTATION_GAMMA
+    assert load_node_parameters(path, '/quad/attitude_controller')['controller'] == 'fopid'
+    combination = BY_NAME['fo_ib_nominal']
+    assert gains_file(combination, out) == path and gains_file(BY_NAME['pid'], out) is None
+    flown = fly(combination, 'constant_mass', 'ideal', out)
+    # m-hat held at the scenario's take-off mass, the file's position gains flown.
+    assert np.ptp(flown.mass_estimate_kg) < 1e-6
+    assert flown.mass_estimate_kg[0] == pytest.approx(flown.mass_kg[0])
+    winner = json.loads((out / 'results.json').read_text())['winners']['fo_ib_nominal']
+    assert load_node_parameters(path, '/quad/position_controller')['ib.c7'] == \
+        pytest.approx(winner['parameters']['ib.c7'], rel=1e-5)
 
 
 def test_a_controller_of_the_other_stage_exits_2(tmp_path, capsys):

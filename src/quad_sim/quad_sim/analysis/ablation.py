@@ -12,12 +12,16 @@ prints one markdown table per scenario and conditions, judged on the truth:
   :data:`NO_ADAPTATION_GAMMA`; D-hat still adapts), or the PID position loop
   (``config/pid.yaml``'s tuned gains, the take-off mass fixed).
 
-Every combination flies its file's gains: the backstepping and estimator
-gains of ``config/fo_ib.yaml`` (hand-set) and the PID position gains of
-``config/pid.yaml`` (tuned, ``tune_gains --stage flight``). Only the two
-shipped sets are what a tuning run produced for their structure; the mixed
-ones borrow each part's gains, so a column says what a part does with
-those gains, not what it could do tuned on its own.
+Gains: with ``--gains DIR``, each combination flies its own
+``DIR/flight_gains_<name>.yaml``, which
+``tune_gains --stage flight --controller ablation`` writes: every
+combination searched with the same algorithm, budget, seeds, flights and
+cost, each node within the ranges of the shipped set it comes from, so a
+row says what its structure does tuned, not with gains borrowed from
+another structure. Without it (or for a combination without a file), a
+combination flies its parts' files: ``config/fo_ib.yaml`` for the FOPI/FOPD
+cascade, the backstepping loop and the estimator, ``config/pid.yaml`` for
+the PID cascade and position loop.
 
 Columns: the take-off step to the setpoint up to ``STEP_END_S`` (2 %
 settling time, overshoot, steady-state error over its last 2 s and ITAE,
@@ -35,6 +39,7 @@ import argparse
 import math
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Optional
 
 import numpy as np
@@ -66,6 +71,13 @@ class Combination:
     fo_attitude: Optional[bool] = None    # None: the base set's own attitude cascade
     nominal_mass: bool = False
 
+    @property
+    def attitude_set(self) -> str:
+        """The shipped set whose attitude cascade this flies (``fo_ib``: FOPI/FOPD)."""
+        if self.fo_attitude is None:
+            return self.base_set
+        return 'fo_ib' if self.fo_attitude else 'pid'
+
 
 COMBINATIONS = (
     Combination('fo_ib', 'FOPI/FOPD', 'IB + Lyapunov (Eq. 34)', 'fo_ib'),
@@ -81,27 +93,51 @@ COMBINATIONS = (
 )
 
 
-def overrides_of(combination: Combination, initial_mass_kg: float) -> dict:
-    """The per-node parameter overrides that turn the base set into ``combination``."""
+#: Combination by name.
+BY_NAME = {c.name: c for c in COMBINATIONS}
+
+
+def overrides_of(combination: Combination, initial_mass_kg: Optional[float],
+                 attitude_gains: bool = True) -> dict:
+    """The per-node parameter overrides that turn the base set into ``combination``.
+
+    ``initial_mass_kg``: the scenario's, where m-hat is held (None: left out).
+    ``attitude_gains``: False for a file that already holds the combination's
+    attitude gains (a tuned one): only the cascade's choice is overridden.
+    """
     out: dict[str, dict] = {}
     if combination.fo_attitude is True:
         # The fo_ib set's attitude section (its gains), over the pid set's.
         out['attitude_controller'] = load_node_parameters(
-            config_dir() / 'fo_ib.yaml', '/quad/attitude_controller')
+            config_dir() / 'fo_ib.yaml', '/quad/attitude_controller') if attitude_gains \
+            else {'controller': 'fopid'}
     elif combination.fo_attitude is False:
         out['attitude_controller'] = {'controller': 'pid'}
     if combination.nominal_mass:
-        out['mass_estimator'] = {'lyapunov.gamma': NO_ADAPTATION_GAMMA,
-                                 'initial_mass_kg': initial_mass_kg}
+        out['mass_estimator'] = {'lyapunov.gamma': NO_ADAPTATION_GAMMA}
+        if initial_mass_kg is not None:
+            out['mass_estimator']['initial_mass_kg'] = initial_mass_kg
     return out
 
 
-def fly(combination: Combination, scenario_name: str, conditions):
-    """The offline trajectory of one combination."""
+def gains_file(combination: Combination, gains_dir: Optional[Path]) -> Optional[Path]:
+    """``gains_dir/flight_gains_<name>.yaml`` (tune_gains --stage flight) if it exists."""
+    if gains_dir is None:
+        return None
+    path = Path(gains_dir) / f'flight_gains_{combination.name}.yaml'
+    return path if path.is_file() else None
+
+
+def fly(combination: Combination, scenario_name: str, conditions,
+        gains_dir: Optional[Path] = None):
+    """The offline trajectory of one combination: its tuned file in ``gains_dir`` if
+    there is one (the whole combination, every node's gains), else its parts' files."""
     scenario = load_scenario(scenario_name, load_vehicle())
+    tuned = gains_file(combination, gains_dir)
     return OfflineRun(scenario, combination.base_set, estimator=combination.estimator,
-                      conditions=conditions,
-                      overrides=overrides_of(combination, scenario.initial_mass_kg)).run()
+                      conditions=conditions, params_path=tuned,
+                      overrides=overrides_of(combination, scenario.initial_mass_kg,
+                                             attitude_gains=tuned is None)).run()
 
 
 def figures(trajectory) -> dict:
@@ -129,16 +165,18 @@ def _triple(values, spec: str, scale: float = 1.0) -> str:
                       for v in values)
 
 
-def table(scenario_name: str, conditions_name: str) -> str:
+def table(scenario_name: str, conditions_name: str, gains_dir: Optional[Path] = None) -> str:
     """The markdown table of every combination for one scenario and conditions."""
     conditions = load_conditions(conditions_name)
-    lines = [f'`{scenario_name}`, `{conditions_name}` conditions:', '',
+    tuned = [c.name for c in COMBINATIONS if gains_file(c, gains_dir)]
+    gains = (f'gains tuned ({", ".join(tuned)}: {gains_dir})' if tuned else "the files' gains")
+    lines = [f'`{scenario_name}`, `{conditions_name}` conditions, {gains}:', '',
              '| attitude | position, mass | set | settling x/y/z (s) | overshoot x/y/z (%) | '
              'steady-state error x/y/z (mm) | ITAE x/y/z (m s^2) | drop moved (mm) | '
              f'worst \\|p - r\\| after {STEP_END_S:g} s (mm) | m-hat error final (%) |',
              '|' + '---|' * 10]
     for combination in COMBINATIONS:
-        row = figures(fly(combination, scenario_name, conditions))
+        row = figures(fly(combination, scenario_name, conditions, gains_dir))
         steps = row['steps']
         drop = row['drop_moved_m']
         lines.append(
@@ -157,10 +195,13 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog='ablation', description=__doc__.split('\n')[0])
     parser.add_argument('--scenarios', nargs='+', default=list(SCENARIOS))
     parser.add_argument('--conditions', nargs='+', default=['ideal', 'realistic'])
+    parser.add_argument('--gains', type=Path, default=None, metavar='DIR',
+                        help='fly each combination with DIR/flight_gains_<name>.yaml where '
+                        'there is one (tune_gains --stage flight --controller ablation)')
     args = parser.parse_args(argv)
     for name in args.scenarios:
         for conditions_name in args.conditions:
-            print(table(name, conditions_name) + '\n')
+            print(table(name, conditions_name, args.gains) + '\n')
     return 0
 
 

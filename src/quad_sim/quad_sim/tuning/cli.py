@@ -62,6 +62,7 @@ import numpy as np
 
 from quad_common.config import ConfigError, load_vehicle
 
+from quad_sim.analysis.ablation import COMBINATIONS
 from quad_sim.conditions import DEFAULT_CONDITIONS
 from quad_sim.tuning.config import (CONTROLLERS, SETS, TuningConfig, load_tuning_config,
                                     with_conditions)
@@ -74,6 +75,9 @@ from quad_sim.tuning.output import (parameter_file_text, parameter_sections_text
 STAGES = ('attitude', 'flight')
 #: The controllers each stage tunes.
 STAGE_CONTROLLERS = {'attitude': CONTROLLERS, 'flight': SETS}
+#: What else --controller names in the flight stage: one ablation combination, or
+#: ``ablation``, all of them (quad_sim.analysis.ablation.COMBINATIONS).
+FLIGHT_COMBINATIONS = tuple(c.name for c in COMBINATIONS)
 
 
 @dataclass(frozen=True)
@@ -598,9 +602,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--runs', type=int, default=None,
                    help='seeds per algorithm: seed, seed+1, ... (default: search.runs)')
     p.add_argument('--controller', default='both',
-                   choices=[*dict.fromkeys((*CONTROLLERS, *SETS)), 'both'],
+                   choices=[*dict.fromkeys((*CONTROLLERS, *FLIGHT_COMBINATIONS)), 'both',
+                            'ablation'],
                    help='controller to tune: fopid or pid (attitude stage), fo_ib or pid '
-                   '(flight stage); default both, with the same budget')
+                   '(flight stage); default both, with the same budget. The flight stage '
+                   'also tunes an ablation combination (fo_pid, pid_ib_kalman...) or, '
+                   'with ablation, all eight')
     p.add_argument('--jobs', type=int, default=None,
                    help='worker processes (default: the number of CPUs)')
     p.add_argument('--out', default='runs/tune_gains', help='output directory')
@@ -630,11 +637,15 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(f'tune_gains: --seed must be >= 0, got {args.seed}', file=sys.stderr)
         return 2
     stage_controllers = STAGE_CONTROLLERS[args.stage]
-    if args.controller not in (*stage_controllers, 'both'):
+    known = (*stage_controllers, 'both') if args.stage == 'attitude' else (
+        *FLIGHT_COMBINATIONS, 'both', 'ablation')
+    if args.controller not in known:
         print(f'tune_gains: --controller {args.controller} is not tuned by the {args.stage} '
-              f'stage (its controllers: {", ".join(stage_controllers)})', file=sys.stderr)
+              f'stage (its controllers: {", ".join(known)})', file=sys.stderr)
         return 2
-    controllers = list(stage_controllers) if args.controller == 'both' else [args.controller]
+    controllers = {'both': list(stage_controllers),
+                   'ablation': list(FLIGHT_COMBINATIONS)}.get(args.controller,
+                                                              [args.controller])
     algorithms = list(ALGORITHMS) if args.algorithm == 'all' else [args.algorithm]
     try:
         config = with_conditions(load_tuning_config(args.config, load_vehicle()),

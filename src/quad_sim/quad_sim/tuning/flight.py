@@ -53,8 +53,9 @@ from quad_sim.conditions import load_conditions
 from quad_sim.engine import BatchRun, OfflineRun
 from quad_sim.engine.offline import params_file
 from quad_sim.scenario import load_scenario
+from quad_sim.analysis.ablation import BY_NAME, overrides_of
 from quad_sim.tuning.config import (FLIGHT_NODES, FLIGHT_TERMS, FlightConfig, TuningConfig,
-                                    flight_node_modules)
+                                    TuningSpace, flight_node_modules)
 
 #: Tilt within this of the limit counts as at the limit, rad.
 _TILT_LIMIT_MARGIN_RAD = 1e-3
@@ -125,11 +126,18 @@ def flight_term(name: str, t: np.ndarray, error: np.ndarray, drops_s, settle_s: 
 
 
 class FlightObjective:
-    """Cost of position-loop and estimator candidates of one controller set.
+    """Cost of gain candidates of one controller set or ablation combination.
 
     Parameters
     ----------
-    controller_set : {'fo_ib', 'pid'}
+    controller_set : str
+        ``fo_ib``, ``pid`` or another combination of
+        :data:`quad_sim.analysis.ablation.COMBINATIONS` (``fo_pid``,
+        ``pid_ib_kalman``...): its base set's file with its overrides. A
+        combination tunes each node with the bounds of the shipped set that
+        node comes from (the attitude cascade's set for the attitude gains,
+        the position loop's for the position gains and its estimator's), so
+        every combination searches its parts' ranges.
     config : TuningConfig
         With a ``flight`` section.
     vehicle, schedule : optional
@@ -143,12 +151,12 @@ class FlightObjective:
         if config.flight is None:
             raise ValueError(f'{config.source} has no tuning.flight section')
         self.controller = controller_set
+        self.combination = BY_NAME[controller_set]
         self.flight: FlightConfig = config.flight
-        self.space = self.flight.spaces[controller_set]
-        self.ties = self.flight.ties[controller_set]
+        self.space, self.ties = self._space_of(self.combination)
         self.vehicle = vehicle or load_vehicle()
         self.schedule = schedule or load_schedule()
-        self.params_path: Path = params_file(controller_set)
+        self.params_path: Path = params_file(self.combination.base_set)
         base = load_conditions(self.flight.conditions)
         self._conditions = [replace(base, sensors=replace(base.sensors, seed=seed))
                             for seed in self.flight.noise_seeds]
@@ -158,6 +166,27 @@ class FlightObjective:
         self._scenarios = {f.scenario: load_scenario(f.scenario, self.vehicle)
                            for f in self.flight.flights}
         self._tilt_max_rad = self._tilt_limit_rad()
+
+    def _space_of(self, combination):
+        """The search space and ties: each node's dimensions from the set it comes from."""
+        source = {'attitude_controller': combination.attitude_set,
+                  'position_controller': combination.base_set,
+                  'mass_estimator': None if combination.nominal_mass else combination.base_set}
+        names, lower, upper, ties = [], [], [], {}
+        for node, set_name in source.items():
+            space = self.flight.spaces.get(set_name)
+            if space is None:
+                continue
+            for k, dim in enumerate(space.names):
+                # The estimator's own parameters (lyapunov.*, kalman.*) only.
+                if dim.startswith(node + '/') and (node != 'mass_estimator' or dim.split(
+                        '/', 1)[1].startswith(combination.estimator + '.')):
+                    names.append(dim)
+                    lower.append(space.lower[k])
+                    upper.append(space.upper[k])
+            ties.update({dim: src for dim, src in self.flight.ties[set_name].items()
+                         if dim.startswith(node + '/') and src in names})
+        return TuningSpace(combination.name, tuple(names), tuple(lower), tuple(upper)), ties
 
     def _tilt_limit_rad(self) -> float:
         from ib_position_controller import stage as position_stage
@@ -178,9 +207,11 @@ class FlightObjective:
         return out
 
     def base_parameters(self) -> dict[str, dict]:
-        """The set's file values of the tuned nodes (what a candidate does not change)."""
-        return {node: load_node_parameters(self.params_path, f'/quad/{node}')
-                for node in FLIGHT_NODES}
+        """The base set's file values of the tuned nodes with the combination's overrides
+        (what a candidate does not change; m-hat's per-scenario start is left out)."""
+        overrides = overrides_of(self.combination, None)
+        return {node: {**load_node_parameters(self.params_path, f'/quad/{node}'),
+                       **overrides.get(node, {})} for node in FLIGHT_NODES}
 
     def current_vector(self) -> np.ndarray:
         """The candidate of the shipped file (a parameter it leaves out: its default)."""
@@ -216,16 +247,21 @@ class FlightObjective:
         """The figures of ``x`` (n, d) flown under each of ``conditions_list``, averaged."""
         n, seeds = x.shape[0], len(conditions_list)
         cfg = self.flight
-        overrides = [self.node_values(row) for row in x]
+        candidates = [self.node_values(row) for row in x]
         per = {key: [[] for _ in range(n)] for key in ('cost', 'chatter', 'tilt')}
         terms = {f.label: [[] for _ in range(n)] for f in cfg.flights}
         diverged = np.zeros(n, dtype=int)
         mass_error = np.full(n, np.nan)
         for spec in cfg.flights:
             scenario = self._scenarios[spec.scenario]
+            combination = overrides_of(self.combination, scenario.initial_mass_kg)
+            overrides = [{node: {**combination.get(node, {}), **candidate.get(node, {})}
+                          for node in FLIGHT_NODES} for candidate in candidates]
             # Vehicle k is candidate k // seeds under noise seed k % seeds.
-            batch = BatchRun([OfflineRun(scenario, self.controller, duration_s=spec.duration_s,
-                                         vehicle=self.vehicle, schedule=self.schedule,
+            batch = BatchRun([OfflineRun(scenario, self.combination.base_set,
+                                         duration_s=spec.duration_s, vehicle=self.vehicle,
+                                         schedule=self.schedule,
+                                         estimator=self.combination.estimator,
                                          overrides=overrides[i], conditions=conditions)
                               for i in range(n) for conditions in conditions_list]).run()
             t = batch.time_s
