@@ -93,19 +93,7 @@ def trajectory_from_msg(msg: MultiDOFJointTrajectory) -> tuple:
     return received_stamp_ns(msg.header.stamp), tuple(points)
 
 
-# -- setpoint messages (scenario player, tests) ------------------------------
-def pose_setpoint_msg(time_ns: int, position_m: Sequence[float],
-                      yaw_rad: float = 0.0) -> PoseStamped:
-    """``/quad/setpoint/pose`` in ``world`` taking effect at ``time_ns``."""
-    msg = PoseStamped()
-    msg.header.stamp = ns_to_stamp(time_ns)
-    msg.header.frame_id = WORLD_FRAME
-    p, q = msg.pose.position, msg.pose.orientation
-    p.x, p.y, p.z = (float(c) for c in position_m)
-    q.x, q.y, q.z, q.w = euler_to_quaternion(0.0, 0.0, yaw_rad)
-    return msg
-
-
+# -- setpoint messages (tests; the pose's builder is quad_common's) -----------
 def _duration(time_s: float) -> Duration:
     sec, nanosec = divmod(int(round(time_s * 1e9)), 1_000_000_000)
     return Duration(sec=sec, nanosec=nanosec)

@@ -17,14 +17,14 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common import topics
 from quad_common.config import load_schedule, load_vehicle
-from quad_common.conversions import (inertia_msg, odometry_msg, quaternion_from_msg,
-                                     stamp_to_ns, vector3_from_msg)
+from quad_common.conversions import (inertia_msg, odometry_msg, pose_setpoint_msg,
+                                     quaternion_from_msg, stamp_to_ns, vector3_from_msg)
 from quad_common.node_base import SUMMARY_MARKER
 from quad_common.qos import EVENT_QOS, STREAM_QOS
 from quad_common.rotations import euler_to_quaternion, quaternion_to_euler
 from quad_common.isolation import RosTestHarness, start_node
 
-from ib_position_controller.conversions import pose_setpoint_msg, trajectory_msg
+from ib_position_controller.conversions import trajectory_msg
 from ib_position_controller.reference import TrajectoryPoint
 
 SCHEDULE = load_schedule()

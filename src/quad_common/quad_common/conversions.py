@@ -430,7 +430,7 @@ def payload_flow_from_msg(msg, max_rate_kg_s: float) -> list[tuple[float, float]
 
 
 # -- setpoints -------------------------------------------------------------
-def pose_setpoint_msg(time_ns: int, position_m, yaw_rad: float) -> PoseStamped:
+def pose_setpoint_msg(time_ns: int, position_m, yaw_rad: float = 0.0) -> PoseStamped:
     """``/quad/setpoint/pose``: go to ``position_m`` (world) with ``yaw_rad`` from ``time_ns``."""
     from quad_common.rotations import euler_to_quaternion
     msg = PoseStamped()
