@@ -284,6 +284,8 @@ def test_tune_gains_tunes_an_ablation_combination_and_the_ablation_flies_its_fil
         pytest.approx(winner['parameters']['ib.c7'], rel=1e-5)
 
 
-def test_a_controller_of_the_other_stage_exits_2(tmp_path, capsys):
-    assert cli.main(['--stage', 'flight', '--controller', 'fopid', '--out', str(tmp_path)]) == 2
+@pytest.mark.parametrize('controller', ['fopid', 'pid,fopid', 'both,pid', 'ablation,fo_pid'])
+def test_a_controller_of_the_other_stage_exits_2(tmp_path, capsys, controller):
+    assert cli.main(['--stage', 'flight', '--controller', controller, '--out',
+                     str(tmp_path)]) == 2
     assert 'not tuned by the flight stage' in capsys.readouterr().err

@@ -8,7 +8,7 @@ same budget and seeds, for the PID baseline, so the comparison is fair.
 Usage::
 
     tune_gains [--stage attitude|flight] [--algorithm abc|gwo|cs|msa|mfpa|de|all]
-               [--budget N] [--seed S] [--runs R] [--controller fopid|pid|fo_ib|both]
+               [--budget N] [--seed S] [--runs R] [--controller NAME[,NAME...]|both|ablation]
                [--jobs J] [--out DIR] [--config FILE] [--conditions NAME] [--digits D]
                [--no-verify] [--quiet]
 
@@ -22,7 +22,10 @@ cascade, the position loop and the estimator, in one search) on whole
 scenarios (:mod:`quad_sim.tuning.flight`), with the same algorithms,
 budget, seeds and cost for both, and writes ``flight_gains_<set>.yaml``
 (``run_scenario --params-file``) and a fairness check: the tuned PID against
-a PID hand-set to the backstepping gains' PID equivalents.
+a PID hand-set to the backstepping gains' PID equivalents. ``--controller``
+names the ablation's combinations too (``fo_pid``, ``pid_ib_kalman``...,
+comma-separated, or ``ablation`` for all eight; :mod:`quad_sim.analysis.ablation`
+flies their files with ``--gains DIR``).
 
 Writes into DIR:
 
@@ -514,11 +517,14 @@ def write_flight_report(out: Path, command: str, config: TuningConfig, jobs: lis
         ideal = _objective(controller, config.source, 'ideal', 'flight').evaluate(x).row(0)
         shipped = data['summary'][controller]['current_config']['cost']
         verdict = versus_shipped(tuned['cost'], shipped, objective.params_path.name)
+        within = (f' (the flights under {flight.conditions} plus {flight.ideal_weight:g} x '
+                  'their cost under ideal)' if 'ideal' in tuned else
+                  f' under {flight.conditions}')
         header = [f'gains of the {controller} set: the best of '
                   'tune_gains --stage flight.', verdict, f'Command: {command}',
                   f'Winner: {job.algorithm}, seed {job.seed}, {result.evaluations} evaluations; '
-                  f'cost {tuned["cost"]:.6g} under {flight.conditions} ({ideal["cost"]:.6g} '
-                  'under ideal).', f'Flights, cost and bounds: {config.source}; other values '
+                  f'cost {tuned["cost"]:.6g}{within}; {ideal["cost"]:.6g} under ideal.',
+                  f'Flights, cost and bounds: {config.source}; other values '
                   f'from {objective.params_path.name}.',
                   f'Use: run_scenario SCENARIO --controller {controller} --params-file '
                   '<this file>']
@@ -537,7 +543,8 @@ def write_flight_report(out: Path, command: str, config: TuningConfig, jobs: lis
         lines.append('')
         lines.append(text_table(
             f'best gains (as written), figures under {flight.conditions} (mean over the '
-            'noise seeds); cost under ideal beside', (
+            'noise seeds); cost under ideal beside (in the cost times ideal_weight '
+            f'{flight.ideal_weight:g})', (
                 'set', 'algorithm', 'seed', 'cost', 'cost_ideal', 'figures', 'file'), rows))
         for controller, winner in data['winners'].items():
             lines.append(f'{controller}: {winner["versus_shipped"]}')
@@ -601,13 +608,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--seed', type=int, default=1, help='first seed (default 1)')
     p.add_argument('--runs', type=int, default=None,
                    help='seeds per algorithm: seed, seed+1, ... (default: search.runs)')
-    p.add_argument('--controller', default='both',
-                   choices=[*dict.fromkeys((*CONTROLLERS, *FLIGHT_COMBINATIONS)), 'both',
-                            'ablation'],
+    p.add_argument('--controller', default='both', metavar='NAME[,NAME...]',
                    help='controller to tune: fopid or pid (attitude stage), fo_ib or pid '
                    '(flight stage); default both, with the same budget. The flight stage '
-                   'also tunes an ablation combination (fo_pid, pid_ib_kalman...) or, '
-                   'with ablation, all eight')
+                   'also tunes the ablation\'s combinations (fo_pid, pid_ib_kalman..., '
+                   'comma-separated) or, with ablation, all eight')
     p.add_argument('--jobs', type=int, default=None,
                    help='worker processes (default: the number of CPUs)')
     p.add_argument('--out', default='runs/tune_gains', help='output directory')
@@ -639,13 +644,16 @@ def main(argv: Optional[list[str]] = None) -> int:
     stage_controllers = STAGE_CONTROLLERS[args.stage]
     known = (*stage_controllers, 'both') if args.stage == 'attitude' else (
         *FLIGHT_COMBINATIONS, 'both', 'ablation')
-    if args.controller not in known:
+    names = args.controller.split(',')
+    unknown = [name for name in names if name not in known]
+    if unknown or (len(names) > 1 and {'both', 'ablation'} & set(names)):
         print(f'tune_gains: --controller {args.controller} is not tuned by the {args.stage} '
-              f'stage (its controllers: {", ".join(known)})', file=sys.stderr)
+              f'stage (its controllers: {", ".join(known)}; several comma-separated)',
+              file=sys.stderr)
         return 2
     controllers = {'both': list(stage_controllers),
                    'ablation': list(FLIGHT_COMBINATIONS)}.get(args.controller,
-                                                              [args.controller])
+                                                              list(dict.fromkeys(names)))
     algorithms = list(ALGORITHMS) if args.algorithm == 'all' else [args.algorithm]
     try:
         config = with_conditions(load_tuning_config(args.config, load_vehicle()),
