@@ -22,12 +22,14 @@ from typing import Sequence
 
 import numpy as np
 
-from quad_common.config import load_schedule
+from quad_common.config import config_dir, load_schedule
+from quad_common.param_spec import from_section, load_node_parameters
 
 from fo_attitude_controller.fractional import (DEFAULT_OUSTALOUP_BAND_RAD_S,
                                                DEFAULT_OUSTALOUP_N, FractionalOperator,
                                                FractionalOperatorError, make_operator)
 from fo_attitude_controller.gains import FOAttitudeGains
+from fo_attitude_controller.parameters import NODE_NAME
 
 #: The attitude loop's period on the shipped schedule (config/schedule.yaml), s.
 _SCHEDULE = load_schedule()
@@ -53,10 +55,13 @@ def control_band_omegas(points: int = 200) -> np.ndarray:
 def shipped_orders() -> tuple[float, ...]:
     """The orders the shipped gains run: ``-lambda`` per angle loop, ``mu`` per rate loop.
 
-    ``config/fo_ib.yaml`` sets no order, so these are ``FOAttitudeGains()``'s.
+    Those of ``config/fo_ib.yaml``'s attitude section (an order it leaves out:
+    ``FOAttitudeGains()``'s), distinct, in axis order (roll, pitch, yaw).
     """
-    gains = FOAttitudeGains()
-    return tuple(-g.lambda_ for g in gains.angle) + tuple(g.mu for g in gains.rate)
+    values = load_node_parameters(config_dir() / 'fo_ib.yaml', f'/quad/{NODE_NAME}')
+    gains = from_section(FOAttitudeGains, values, 'fopid', 'config/fo_ib.yaml')
+    orders = tuple(-g.lambda_ for g in gains.angle) + tuple(g.mu for g in gains.rate)
+    return tuple(dict.fromkeys(orders))
 
 
 @dataclass(frozen=True)
@@ -166,7 +171,8 @@ def band_table(orders: Sequence[float], bands_rad_s: Sequence[tuple[float, float
             plain = frequency_response_error(order, band, dt_s, n, omega)
             warped = frequency_response_error(order, band, dt_s, n, omega, prewarp_rad_s)
             op = oustaloup(order, band, dt_s, n)
-            dc = f'{op.dc_gain:.4g}' if order < 0 else '-'
+            # Beyond -1 the chain holds an integrator: an infinite DC gain.
+            dc = f'{getattr(op, "dc_gain", math.inf):.4g}' if order < 0 else '-'
             rows.append(f'| {order:+g} | [{band[0]:g}, {band[1]:g}] | '
                         f'{tustin_image_rad_s(band[1], dt_s):.0f} | '
                         f'{plain.worst_magnitude_db:.3f} | {plain.worst_phase_deg:.2f} | '

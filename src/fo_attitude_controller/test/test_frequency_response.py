@@ -115,7 +115,7 @@ def test_shipped_band_error_bounds(order, mid_db, mid_deg, band_db, band_deg):
     assert np.argmax(np.abs(whole.phase_deg)) == whole.omega_rad_s.size - 1
 
 
-@pytest.mark.parametrize('order', fr.ORDERS + fr.shipped_orders())
+@pytest.mark.parametrize('order', [o for o in fr.ORDERS + fr.shipped_orders() if abs(o) < 1])
 def test_wh_below_nyquist_costs_phase_in_the_control_band(order):
     shipped = fr.frequency_response_error(order, SHIPPED)
     for band in (NYQUIST_CAP, NARROW, LOW):
@@ -129,19 +129,38 @@ def test_wh_below_nyquist_costs_phase_in_the_control_band(order):
         assert abs(warped.worst_phase_deg - plain.worst_phase_deg) < max_deg, band
 
 
-def test_shipped_orders_are_the_gains_defaults_and_fo_ib_sets_none():
-    assert fr.shipped_orders() == (-0.9, -0.9, -0.9, 0.6, 0.6, 0.6)
+@pytest.mark.parametrize('order', [o for o in fr.shipped_orders() + (-1.5, 1.5) if abs(o) > 1])
+def test_beyond_one_the_integer_step_s_euler_phase_dominates(order):
+    # |order| > 1 runs an integer integrator or difference (Euler) in series with
+    # the fractional rest: its phase is off (j omega)^+-1's by omega dt / 2, 17.2 deg at
+    # 300 rad/s, and the rest adds its own error at the same frequency.
+    whole = fr.frequency_response_error(order)
+    rest = fr.frequency_response_error(order - math.trunc(order))
+    top = whole.omega_rad_s[-1]
+    assert whole.worst_phase_deg == pytest.approx(
+        math.degrees(top * DT / 2.0) + rest.worst_phase_deg, abs=0.05)
+    assert np.argmax(np.abs(whole.phase_deg)) == whole.omega_rad_s.size - 1
+
+
+def test_shipped_orders_are_the_fo_ib_file_s():
     fo_ib = Path(__file__).resolve().parents[3] / 'config' / 'fo_ib.yaml'
-    assert not re.search(r'^\s*fopid\.\w+\.(lambda|mu)\s*:', fo_ib.read_text(), re.M)
+    written = {f'{name}.{order}': float(value) for name, order, value in re.findall(
+        r'^\s*fopid\.(\w+)\.(lambda|mu)\s*:\s*(\S+)', fo_ib.read_text(), re.M)}
+    defaults = FOAttitudeGains()
+    expected = [-written.get(f'{axis}_angle.lambda', defaults.angle[k].lambda_)
+                for k, axis in enumerate(('roll', 'pitch', 'yaw'))]
+    expected += [written.get(f'{axis}_rate.mu', defaults.rate[k].mu)
+                 for k, axis in enumerate(('roll', 'pitch', 'yaw'))]
+    assert fr.shipped_orders() == tuple(dict.fromkeys(expected))
 
 
 def test_main_prints_one_row_per_order_and_band(capsys):
     fr.main([])
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if re.match(r'\| [+-]\d', line)]
-    assert len(rows) == 7 * len(fr.BANDS_RAD_S)
+    assert len(rows) == len(set(fr.ORDERS + fr.shipped_orders())) * len(fr.BANDS_RAD_S)
     assert '| -0.111 | [0.001, 5000] | 1373 | 0.028 | 0.40 | 0.026 | 0.40 | 2.153 |' in out
-    assert '| +0.6 | [0.001, 1000] | 785 | 0.049 | 10.01 |' in out
+    assert '| +0.5 | [0.001, 1000] | 785 | 0.037 | 8.30 |' in out
 
 
 def test_frequencies_must_lie_below_nyquist():
