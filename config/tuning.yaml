@@ -133,6 +133,10 @@ tuning:
       # Per N of std of the thrust command's tick-to-tick change: the
       # realistic sensor noise through a high-gain loop into the rotors
       # (the shipped fo_ib set's c8 of 60 made 34 N of thrust chatter).
+      # Not weighed yet, found by the joint run (tuning README): the torque
+      # commands' chatter (its fo_ib winners' yaw torque reverses between
+      # its limits every tick on ideal rotors), take-off overshoot, and the
+      # mass estimate's accuracy.
       chatter_per_n: 0.2
       tilt_limit_per_s: 1.0       # per second at the position controller's tilt limit
       diverged: 100.0             # per flight that left max_error_m
