@@ -133,11 +133,26 @@ tuning:
       # Per N of std of the thrust command's tick-to-tick change: the
       # realistic sensor noise through a high-gain loop into the rotors
       # (the shipped fo_ib set's c8 of 60 made 34 N of thrust chatter).
-      # Not weighed yet, found by the joint run (tuning README): the torque
-      # commands' chatter (its fo_ib winners' yaw torque reverses between
-      # its limits every tick on ideal rotors), take-off overshoot, and the
-      # mass estimate's accuracy.
       chatter_per_n: 0.2
+      # The next three were not in the cost of the runs documented on
+      # 2026-12-24 (commit 4cbf7ef's tuning.yaml reproduces those). Flown
+      # beyond that cost, their winners showed what these weigh:
+      # Per N m of the torque commands' tick-to-tick std (sum of the axes):
+      # the fo_ib winners' yaw torque reversed between its +-2 N m limits
+      # every tick on ideal rotors (4 N m), which moves neither the
+      # position nor the thrust; a settled loop under realistic: 0.1-0.9.
+      torque_chatter_per_n_m: 1.0
+      # Per % of take-off overshoot beyond max_overshoot_pct, each axis:
+      # the tuned PID overshot the (1, 1, 1) step by 24-39 % (a fast,
+      # overshooting rise keeps the take-off ITAE small).
+      overshoot_per_pct: 0.05
+      max_overshoot_pct: 10.0
+      # Sets with an estimator, per unit of the worst end-of-flight relative
+      # m-hat error beyond the tolerance: the lowest-cost fo_ib run left m-hat
+      # 30 % off (the backstepping loop flies well on a wrong m-hat). 5 %:
+      # the realistic thrust coefficient alone biases m-hat by 1/0.95.
+      mass_error_per_unit: 20.0
+      mass_error_tolerance: 0.05
       tilt_limit_per_s: 1.0       # per second at the position controller's tilt limit
       diverged: 100.0             # per flight that left max_error_m
       max_error_m: 3.0

@@ -192,6 +192,63 @@ def test_ideal_weight_adds_the_same_flights_flown_under_ideal(tmp_path, short_co
     assert perfect.ideal is None          # under ideal, ideal is not flown twice
 
 
+def _takeoff(flight: dict) -> None:
+    """The take-off alone, 10 s, settled from 5 s, under ideal conditions."""
+    _short(flight)
+    flight['conditions'] = 'ideal'
+    flight['settle_s'] = 5.0
+    flight['flights'] = [{'scenario': 'constant_mass', 'duration_s': 10.0,
+                          'term': 'takeoff_itae', 'weight': 1.0}]
+
+
+def test_the_requirements_are_priced_as_the_config_says(tmp_path, short_config):
+    config = load_tuning_config(_write(tmp_path, _takeoff), load_vehicle())
+    flight = config.flight
+    fo = FlightObjective('fo_ib', config)
+    # The joint run's fo_ib winner: its yaw rate loop (mu 1.23) reverses the
+    # yaw torque between +-2 N m every tick on ideal rotors.
+    winner = config_dir().parent / 'docs' / 'results' / 'tune_joint' / 'flight_gains_fo_ib.yaml'
+    flat = {k: v for node in ('attitude_controller', 'position_controller', 'mass_estimator')
+            for k, v in load_node_parameters(winner, f'/quad/{node}').items()}
+    chattering = fo.space.vector({dim: flat[dim.split('/', 1)[1]] for dim in fo.space.names})
+    rows = fo.evaluate(np.stack([fo.current_vector(), chattering]))
+    shipped, tuned = rows.row(0), rows.row(1)
+    assert shipped['torque_chatter_n_m'] < 0.1 < 3.5 < tuned['torque_chatter_n_m'] < 4.0 + 1e-6
+    for row in (shipped, tuned):
+        mass_excess = max(0.0, row.get('mass_error', 0.0) - flight.mass_error_tolerance)
+        assert row['cost'] == pytest.approx(
+            row['takeoff_itae'] + flight.chatter_per_n * row['chatter_n']
+            + flight.torque_chatter_per_n_m * row['torque_chatter_n_m']
+            + flight.tilt_limit_per_s * row['tilt_limit_s']
+            + flight.overshoot_per_pct * row['overshoot_excess_pct']
+            + flight.mass_error_per_unit * mass_excess, rel=1e-12)
+    # Held at the take-off mass, an estimate is not scored as one: after the
+    # first drop of airdrop m-hat stays at 25 kg against the true 22.5 kg.
+    nominal = FlightObjective('fo_ib_nominal', short_config)
+    held = nominal.evaluate(nominal.current_vector()[None, :])
+    row, short = held.row(0), short_config.flight
+    assert row['mass_error'] == pytest.approx(2.5 / 22.5, rel=1e-6)
+    assert row['mass_error'] > short.mass_error_tolerance and short.mass_error_per_unit > 0
+    assert row['cost'] == pytest.approx(
+        100.0 * row['drop_deviation'] + 20.0 * row['path_error']
+        + short.chatter_per_n * row['chatter_n']
+        + short.torque_chatter_per_n_m * row['torque_chatter_n_m']
+        + short.tilt_limit_per_s * row['tilt_limit_s'], rel=1e-12)
+
+
+def test_take_off_overshoot_beyond_the_bound_against_a_closed_form(short_config):
+    pid = FlightObjective('pid', short_config)
+    bound = short_config.flight.max_overshoot_pct
+    t = np.arange(0.0, 10.0 + 1e-9, 0.002)
+    # Each axis from 0 to 1 m, peaking at 1.25 m (25 % overshoot), then settling.
+    y = 1.0 - np.exp(-t) * np.cos(np.pi * t) * 1.0
+    peak = 100.0 * (np.max(y) - 1.0)
+    position = np.stack([y, y, y], axis=1)
+    assert pid._overshoot_excess_pct(t, position, np.ones(3)) == pytest.approx(
+        3 * max(0.0, peak - bound), rel=1e-6)
+    assert pid._overshoot_excess_pct(t, np.minimum(position, 1.0), np.ones(3)) == 0.0
+
+
 def test_a_diverging_candidate_is_counted_and_costs_the_penalty(short_config):
     pid = FlightObjective('pid', short_config)
     # Integral gain 400 against a stiffness of 1: the altitude loop is unstable.

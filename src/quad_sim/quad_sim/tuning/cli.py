@@ -464,8 +464,11 @@ def _flight_figures(row: dict) -> str:
             label, scale, spec, unit = words[term]
             parts.append(f'{label}{" " + scenario if scenario else ""} '
                          f'{scale * value:{spec}} {unit}')
-    parts += [f'thrust chatter {row["chatter_n"]:.2f} N',
-              f'{row["tilt_limit_s"]:.2f} s at the tilt limit', f'{row["diverged"]} diverged']
+    parts += [f'thrust chatter {row["chatter_n"]:.2f} N']
+    if 'torque_chatter_n_m' in row:
+        parts += [f'torque chatter {row["torque_chatter_n_m"]:.2f} N m',
+                  f'take-off overshoot {row["overshoot_excess_pct"]:.1f} % beyond the bound']
+    parts += [f'{row["tilt_limit_s"]:.2f} s at the tilt limit', f'{row["diverged"]} diverged']
     if math.isfinite(row.get('mass_error', math.nan)):
         parts.append(f'm-hat {100 * row["mass_error"]:.1f} % off at a flight\'s end (worst)')
     if 'ideal' in row:

@@ -287,6 +287,19 @@ class FlightConfig:
     tilt_limit_per_s : float, per s
         Times the time the attitude setpoint sat at the position
         controller's tilt limit.
+    torque_chatter_per_n_m : float, per N m
+        Times the sum over roll, pitch and yaw of the standard deviation of
+        the torque command's tick-to-tick change after ``settle_s``,
+        averaged over the flights (a rate loop limit-cycling at Nyquist
+        moves neither the position nor the thrust).
+    overshoot_per_pct, max_overshoot_pct : float, per %, %
+        On ``takeoff_itae`` flights: times the overshoot beyond
+        ``max_overshoot_pct`` of each axis' step to the flight's final
+        reference, summed over the axes.
+    mass_error_per_unit, mass_error_tolerance : float
+        Sets with a mass estimator: times the worst end-of-flight relative
+        mass-estimate error beyond ``mass_error_tolerance`` (a backstepping
+        loop can fly well on a wrong m-hat).
     diverged : float
         Added per flight whose true position error exceeded
         ``max_error_m`` or whose state stopped being finite.
@@ -308,6 +321,11 @@ class FlightConfig:
     max_error_m: float
     spaces: dict[str, TuningSpace]
     ties: dict[str, dict[str, str]]
+    torque_chatter_per_n_m: float = 0.0
+    overshoot_per_pct: float = 0.0
+    max_overshoot_pct: float = 0.0
+    mass_error_per_unit: float = 0.0
+    mass_error_tolerance: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -553,8 +571,10 @@ def _flight(s: _Section) -> FlightConfig:
     if len({f.label for f in flights}) < len(flights):
         raise ConfigError(s.source, s.sub('flights'), 'two flights of one scenario score '
                           'the same term')
-    penalties = s.child('penalties', ('chatter_per_n', 'tilt_limit_per_s', 'diverged',
-                                      'max_error_m'))
+    penalties = s.child('penalties', (
+        'chatter_per_n', 'tilt_limit_per_s', 'diverged', 'max_error_m',
+        'torque_chatter_per_n_m', 'overshoot_per_pct', 'max_overshoot_pct',
+        'mass_error_per_unit', 'mass_error_tolerance'))
     bounds = s.child('bounds', SETS)
     spaces, ties = {}, {}
     for name in SETS:
@@ -594,7 +614,12 @@ def _flight(s: _Section) -> FlightConfig:
         tilt_limit_per_s=penalties.number('tilt_limit_per_s', 0.0, 1e9, 0.0),
         diverged=penalties.number('diverged', 0.0, 1e9),
         max_error_m=penalties.number('max_error_m', 0.0, 1e3, open_low=True),
-        spaces=spaces, ties=ties)
+        spaces=spaces, ties=ties,
+        torque_chatter_per_n_m=penalties.number('torque_chatter_per_n_m', 0.0, 1e9, 0.0),
+        overshoot_per_pct=penalties.number('overshoot_per_pct', 0.0, 1e9, 0.0),
+        max_overshoot_pct=penalties.number('max_overshoot_pct', 0.0, 1e3, 0.0),
+        mass_error_per_unit=penalties.number('mass_error_per_unit', 0.0, 1e9, 0.0),
+        mass_error_tolerance=penalties.number('mass_error_tolerance', 0.0, 10.0, 0.0))
 
 
 def tuning_config_path() -> Path:

@@ -25,14 +25,18 @@ terms (:data:`~.config.FLIGHT_TERMS`), averaged over the seeds:
 ``path_error``
     RMS of ``|p - r|`` after ``settle_s`` (m).
 
-Cost = sum of ``weight * term`` + penalties: ``chatter_per_n`` times the
-standard deviation of the thrust command's tick-to-tick change after
-``settle_s`` (mean over the flights that last past it, N), ``tilt_limit_per_s`` times the time the
-attitude setpoint sat at the position controller's tilt limit, and
-``diverged`` per flight that left ``max_error_m`` or stopped being finite
-(its figure then counts as an error held at ``max_error_m``). Reported
-beside, not in the cost: the worst relative mass-estimate error over the
-last second of a flight (sets with an estimator).
+Cost = sum of ``weight * term`` + penalties (:class:`~.config.FlightConfig`):
+``chatter_per_n`` times the standard deviation of the thrust command's
+tick-to-tick change after ``settle_s`` (mean over the flights that last
+past it, N); ``torque_chatter_per_n_m`` times the same of the three torque
+commands, summed (N m); ``tilt_limit_per_s`` times the time the attitude
+setpoint sat at the position controller's tilt limit; ``overshoot_per_pct``
+times each take-off axis' overshoot beyond ``max_overshoot_pct``;
+``mass_error_per_unit`` times the worst relative mass-estimate error over
+the last second of a flight beyond ``mass_error_tolerance`` (sets with an
+estimator; the error is reported for them in any case); and ``diverged``
+per flight that left ``max_error_m`` or stopped being finite (its figure
+then counts as an error held at ``max_error_m``).
 """
 
 from __future__ import annotations
@@ -47,8 +51,8 @@ import numpy as np
 from quad_common.config import load_schedule, load_vehicle
 from quad_common.param_spec import load_node_parameters
 
-from quad_sim.analysis.metrics import (LOWPASS_WINDOW_S, detect_drops, trailing_mean,
-                                       worst_drop_change)
+from quad_sim.analysis.metrics import (LOWPASS_WINDOW_S, detect_drops, step_response,
+                                       trailing_mean, worst_drop_change)
 from quad_sim.conditions import load_conditions
 from quad_sim.engine import BatchRun, OfflineRun
 from quad_sim.engine.offline import params_file
@@ -73,6 +77,11 @@ class FlightEvaluation:
     #: Worst |m_hat - m| / m over the last second of a flight (NaN: no estimator);
     #: reported, not in the cost (both sets are judged on how they fly).
     mass_error: Optional[np.ndarray] = None
+    #: Sum over the axes of the torque commands' tick-to-tick std after
+    #: ``settle_s``, mean over the flights, N m.
+    torque_chatter_n_m: Optional[np.ndarray] = None
+    #: Take-off overshoot beyond ``max_overshoot_pct``, summed over axes, %.
+    overshoot_excess_pct: Optional[np.ndarray] = None
     #: The same flights under ideal conditions (``ideal_weight`` > 0): their
     #: cost times ``ideal_weight`` is part of :attr:`cost`; the terms above are
     #: the conditions' own.
@@ -86,6 +95,9 @@ class FlightEvaluation:
                    diverged=int(self.diverged[i]))
         if self.mass_error is not None and np.isfinite(self.mass_error[i]):
             out['mass_error'] = float(self.mass_error[i])
+        if self.torque_chatter_n_m is not None:
+            out.update(torque_chatter_n_m=float(self.torque_chatter_n_m[i]),
+                       overshoot_excess_pct=float(self.overshoot_excess_pct[i]))
         if self.ideal is not None:
             out['ideal'] = self.ideal.row(i)
         return out
@@ -248,7 +260,8 @@ class FlightObjective:
         n, seeds = x.shape[0], len(conditions_list)
         cfg = self.flight
         candidates = [self.node_values(row) for row in x]
-        per = {key: [[] for _ in range(n)] for key in ('cost', 'chatter', 'tilt')}
+        per = {key: [[] for _ in range(n)]
+               for key in ('cost', 'chatter', 'torque', 'tilt', 'overshoot')}
         terms = {f.label: [[] for _ in range(n)] for f in cfg.flights}
         diverged = np.zeros(n, dtype=int)
         mass_error = np.full(n, np.nan)
@@ -283,8 +296,12 @@ class FlightObjective:
                         drops_s = [t0 for t0, _, _ in detect_drops(t, batch.mass_kg[k])]
                     value = flight_term(spec.term, t, error, drops_s, cfg.settle_s)
                     if outlasts_takeoff:
-                        per['chatter'][i].append(
-                            float(np.std(np.diff(batch.wrench[k, after, 0]))))
+                        change = np.diff(batch.wrench[k, after], axis=0)
+                        per['chatter'][i].append(float(np.std(change[:, 0])))
+                        per['torque'][i].append(math.fsum(np.std(change[:, 1:4], axis=0)))
+                    if spec.term == 'takeoff_itae':
+                        per['overshoot'][i].append(self._overshoot_excess_pct(
+                            t, batch.position_m[k], batch.reference_m[k, -1]) / seeds)
                     estimate = batch.mass_estimate_kg[k, last_second]
                     if np.all(np.isfinite(estimate)):
                         mass = batch.mass_kg[k, last_second]
@@ -297,14 +314,31 @@ class FlightObjective:
                 per['tilt'][i].append(self.schedule.tick_period_s * int(at_limit.sum()) / seeds)
                 terms[spec.label][i].append(value / seeds)
                 per['cost'][i].append(spec.weight * value / seeds)
-        chatter = np.array([math.fsum(c) / len(c) if c else 0.0 for c in per['chatter']])
-        tilt = np.array([math.fsum(v) for v in per['tilt']])
+        chatter, torque = (np.array([math.fsum(c) / len(c) if c else 0.0 for c in per[key]])
+                           for key in ('chatter', 'torque'))
+        tilt, overshoot = (np.array([math.fsum(v) for v in per[key]])
+                           for key in ('tilt', 'overshoot'))
+        # An estimate held at the take-off mass (nominal) is not scored as one.
+        mass_excess = np.zeros(n) if self.combination.nominal_mass else np.nan_to_num(
+            np.fmax(mass_error - cfg.mass_error_tolerance, 0.0))
         cost = np.array([math.fsum(c) for c in per['cost']]) + cfg.chatter_per_n * chatter + \
-            cfg.tilt_limit_per_s * tilt
+            cfg.tilt_limit_per_s * tilt + cfg.torque_chatter_per_n_m * torque + \
+            cfg.overshoot_per_pct * overshoot + cfg.mass_error_per_unit * mass_excess
         cost[~np.isfinite(cost)] = np.inf
         return FlightEvaluation({term: np.array([math.fsum(v) for v in values])
                                  for term, values in terms.items()},
-                                chatter, tilt, diverged, cost, mass_error)
+                                chatter, tilt, diverged, cost, mass_error,
+                                torque_chatter_n_m=torque, overshoot_excess_pct=overshoot)
+
+    def _overshoot_excess_pct(self, t: np.ndarray, position: np.ndarray,
+                              target: np.ndarray) -> float:
+        """Sum over the axes of the step overshoot beyond ``max_overshoot_pct``, %."""
+        excess = 0.0
+        for axis in range(3):
+            step = step_response(t, position[:, axis], float(target[axis]), 0.0)
+            if math.isfinite(step.overshoot_pct):
+                excess += max(0.0, step.overshoot_pct - self.flight.max_overshoot_pct)
+        return excess
 
 
 def ib_equivalent_pid(values: dict[str, float]) -> dict[str, float]:
