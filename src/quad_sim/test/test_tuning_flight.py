@@ -240,8 +240,8 @@ def test_take_off_overshoot_beyond_the_bound_against_a_closed_form(short_config)
     pid = FlightObjective('pid', short_config)
     bound = short_config.flight.max_overshoot_pct
     t = np.arange(0.0, 10.0 + 1e-9, 0.002)
-    # Each axis from 0 to 1 m, peaking at 1.25 m (25 % overshoot), then settling.
-    y = 1.0 - np.exp(-t) * np.cos(np.pi * t) * 1.0
+    # Each axis from 0 to 1 m, a damped oscillation about it (39 % overshoot).
+    y = 1.0 - np.exp(-t) * np.cos(np.pi * t)
     peak = 100.0 * (np.max(y) - 1.0)
     position = np.stack([y, y, y], axis=1)
     assert pid._overshoot_excess_pct(t, position, np.ones(3)) == pytest.approx(

@@ -172,9 +172,10 @@ class FlightObjective:
         base = load_conditions(self.flight.conditions)
         self._conditions = [replace(base, sensors=replace(base.sensors, seed=seed))
                             for seed in self.flight.noise_seeds]
-        # ideal has no noise: one flight of each, whatever the seeds.
+        # ideal has no noise: one flight of each, whatever the seeds. By the loaded
+        # name, so that ideal.yaml given as a path is not flown twice either.
         self._ideal = ([load_conditions('ideal')] if self.flight.ideal_weight > 0
-                       and self.flight.conditions != 'ideal' else None)
+                       and base.name != 'ideal' else None)
         self._scenarios = {f.scenario: load_scenario(f.scenario, self.vehicle)
                            for f in self.flight.flights}
         self._tilt_max_rad = self._tilt_limit_rad()
