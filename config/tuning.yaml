@@ -129,6 +129,12 @@ tuning:
       - {scenario: disturbance, duration_s: 40.0, term: disturbance_deviation, weight: 20.0}
       - {scenario: rectangle, duration_s: 30.0, term: path_error, weight: 20.0}
       - {scenario: spiral, duration_s: 30.0, term: path_error, weight: 20.0}
+      # Two heading steps in hover (+0.5 rad, then -1 rad): no other flight
+      # turns, and tuned without this one the fo_ib winner's yaw overshot a
+      # heading step by 26 % (heading ITAE 0.83 rad s^2; the pid winner's
+      # 0.13). 10 per rad s^2: a yaw loop settled in ~0.5 s costs about as
+      # much as the take-off.
+      - {scenario: heading, duration_s: 18.0, term: heading_itae, weight: 10.0}
     penalties:
       # Per N of std of the thrust command's tick-to-tick change: the
       # realistic sensor noise through a high-gain loop into the rotors
@@ -142,7 +148,8 @@ tuning:
       # every tick on ideal rotors (4 N m), which moves neither the
       # position nor the thrust; a settled loop under realistic: 0.1-0.9.
       torque_chatter_per_n_m: 1.0
-      # Per % of take-off overshoot beyond max_overshoot_pct, each axis:
+      # Per % of take-off overshoot beyond max_overshoot_pct, each axis (and
+      # of each heading step's on the heading flight):
       # the tuned PID overshot the (1, 1, 1) step by 24-39 % (a fast,
       # overshooting rise keeps the take-off ITAE small).
       overshoot_per_pct: 0.05

@@ -112,6 +112,12 @@ class BatchTrajectory(NamedTuple):
         return self.rows[:, :, ROW_WRENCH]
 
     @property
+    def yaw_rad(self) -> np.ndarray:
+        """(N, T) rad in (-pi, pi]: the true heading, ZYX yaw of the attitude quaternion."""
+        x, y, z, w = np.moveaxis(self.rows[:, :, ROW_QUATERNION], -1, 0)
+        return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+    @property
     def attitude_setpoint_rad(self) -> np.ndarray:
         """(N, T, 3) rad: the newest roll, pitch, yaw setpoint (NaN before the first)."""
         return self.rows[:, :, ROW_ATTITUDE_SETPOINT]

@@ -456,7 +456,8 @@ def _flight_figures(row: dict) -> str:
     words = {'takeoff_itae': ('take-off ITAE', 1.0, '.4g', 'm s^2'),
              'drop_deviation': ('drop', 1e3, '.1f', 'mm'),
              'disturbance_deviation': ('disturbance', 1e3, '.1f', 'mm'),
-             'path_error': ('path RMS', 1e3, '.1f', 'mm')}
+             'path_error': ('path RMS', 1e3, '.1f', 'mm'),
+             'heading_itae': ('heading ITAE', 1.0, '.4g', 'rad s^2')}
     parts = []
     for key, value in row.items():        # a flight's label: TERM or TERM/SCENARIO
         term, _, scenario = key.partition('/')
@@ -467,7 +468,7 @@ def _flight_figures(row: dict) -> str:
     parts += [f'thrust chatter {row["chatter_n"]:.2f} N']
     if 'torque_chatter_n_m' in row:
         parts += [f'torque chatter {row["torque_chatter_n_m"]:.2f} N m',
-                  f'take-off overshoot {row["overshoot_excess_pct"]:.1f} % beyond the bound']
+                  f'take-off and heading overshoot {row["overshoot_excess_pct"]:.1f} % beyond the bound']
     parts += [f'{row["tilt_limit_s"]:.2f} s at the tilt limit', f'{row["diverged"]} diverged']
     if math.isfinite(row.get('mass_error', math.nan)):
         parts.append(f'm-hat {100 * row["mass_error"]:.1f} % off at a flight\'s end (worst)')

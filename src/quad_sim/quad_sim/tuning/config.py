@@ -218,7 +218,8 @@ class PenaltyConfig:
 #: Controller sets the flight stage tunes (their parameter files config/<set>.yaml).
 SETS = ('fo_ib', 'pid')
 #: What a flight of the flight stage scores (quad_sim.tuning.flight).
-FLIGHT_TERMS = ('takeoff_itae', 'drop_deviation', 'disturbance_deviation', 'path_error')
+FLIGHT_TERMS = ('takeoff_itae', 'drop_deviation', 'disturbance_deviation', 'path_error',
+                'heading_itae')
 #: The nodes whose parameters the flight stage may tune, in this order.
 FLIGHT_NODES = ('attitude_controller', 'position_controller', 'mass_estimator')
 
@@ -244,7 +245,8 @@ class FlightSpec:
     term : str
         One of :data:`FLIGHT_TERMS`, the figure this flight contributes.
     weight : float
-        Per unit of the term (m s^2 for ``takeoff_itae``, m otherwise).
+        Per unit of the term (m s^2 for ``takeoff_itae``, rad s^2 for
+        ``heading_itae``, m otherwise).
     label : str
         The key of its figure in the reports: the term, or ``term/scenario``
         when flights share a term (``path_error/rectangle``, ``path_error/spiral``).
@@ -295,7 +297,8 @@ class FlightConfig:
     overshoot_per_pct, max_overshoot_pct : float, per %, %
         On ``takeoff_itae`` flights: times the overshoot beyond
         ``max_overshoot_pct`` of each axis' step to the flight's final
-        reference, summed over the axes.
+        reference, summed over the axes; on ``heading_itae`` flights, of
+        each heading step.
     mass_error_per_unit, mass_error_tolerance : float
         Sets with a mass estimator: times the worst end-of-flight relative
         mass-estimate error beyond ``mass_error_tolerance`` (a backstepping

@@ -24,6 +24,9 @@ terms (:data:`~.config.FLIGHT_TERMS`), averaged over the seeds:
     The largest 0.5 s trailing mean of ``|p - r|`` after ``settle_s`` (m).
 ``path_error``
     RMS of ``|p - r|`` after ``settle_s`` (m).
+``heading_itae``
+    Per change of the yaw setpoint after ``settle_s``, ``int (t - t_j) |psi - psi_ref| dt``
+    up to the next change, summed (rad s^2; :func:`heading_steps`).
 
 Cost = sum of ``weight * term`` + penalties (:class:`~.config.FlightConfig`):
 ``chatter_per_n`` times the standard deviation of the thrust command's
@@ -31,7 +34,8 @@ tick-to-tick change after ``settle_s`` (mean over the flights that last
 past it, N); ``torque_chatter_per_n_m`` times the same of the three torque
 commands, summed (N m); ``tilt_limit_per_s`` times the time the attitude
 setpoint sat at the position controller's tilt limit; ``overshoot_per_pct``
-times each take-off axis' overshoot beyond ``max_overshoot_pct``;
+times each take-off axis' and heading step's overshoot beyond
+``max_overshoot_pct``;
 ``mass_error_per_unit`` times the worst relative mass-estimate error over
 the last second of a flight beyond ``mass_error_tolerance`` (sets with an
 estimator; the error is reported for them in any case); and ``diverged``
@@ -80,7 +84,8 @@ class FlightEvaluation:
     #: Sum over the axes of the torque commands' tick-to-tick std after
     #: ``settle_s``, mean over the flights, N m.
     torque_chatter_n_m: Optional[np.ndarray] = None
-    #: Take-off overshoot beyond ``max_overshoot_pct``, summed over axes, %.
+    #: Take-off (summed over axes) and heading step overshoot beyond
+    #: ``max_overshoot_pct``, %.
     overshoot_excess_pct: Optional[np.ndarray] = None
     #: The same flights under ideal conditions (``ideal_weight`` > 0): their
     #: cost times ``ideal_weight`` is part of :attr:`cost`; the terms above are
@@ -135,6 +140,40 @@ def flight_term(name: str, t: np.ndarray, error: np.ndarray, drops_s, settle_s: 
     if name == 'path_error':
         return float(math.sqrt(np.mean(norm[after] ** 2)))
     raise ValueError(f'unknown flight term {name!r} (known: {", ".join(FLIGHT_TERMS)})')
+
+
+def heading_steps(t: np.ndarray, yaw: np.ndarray, yaw_ref: np.ndarray, settle_s: float
+                  ) -> tuple[float, list[float]]:
+    """ITAE and overshoot of each heading step after ``settle_s``.
+
+    Parameters
+    ----------
+    t : (T,) s
+    yaw, yaw_ref : (T,) rad
+        The true heading and the newest yaw setpoint (NaN before the first).
+    settle_s : float, s
+        Only setpoint changes from here on are steps.
+
+    Returns
+    -------
+    (float, list of float)
+        ``sum_j int_{t_j}^{t_j+1} (t - t_j) |wrap(psi - psi_ref)| dt`` (rad s^2)
+        and each step's overshoot beyond its new setpoint, % of the step
+        (0 when it never passes it).
+    """
+    change = np.flatnonzero(np.abs(np.diff(yaw_ref)) > 1e-9) + 1
+    starts = [int(j) for j in change if t[j] >= settle_s]
+    bounds = starts + [len(t)]
+    itae, overshoots = 0.0, []
+    for j, end in zip(starts, bounds[1:]):
+        window = slice(j, end)
+        error = np.angle(np.exp(1j * (yaw[window] - yaw_ref[window])))
+        tau = t[window] - t[j]
+        itae += float(np.trapezoid(tau * np.abs(error), tau))
+        step = float(np.angle(np.exp(1j * (yaw_ref[j] - yaw_ref[j - 1]))))
+        beyond = float(np.max(np.sign(step) * error)) if len(tau) else 0.0
+        overshoots.append(max(0.0, beyond) / abs(step) * 100.0)
+    return itae, overshoots
 
 
 class FlightObjective:
@@ -289,13 +328,22 @@ class FlightObjective:
                 norm = np.linalg.norm(error, axis=1)
                 if not np.all(np.isfinite(norm)) or np.max(norm) > cfg.max_error_m:
                     diverged[i] += 1          # its figure: an error held at max_error_m
-                    value = cfg.max_error_m * (t[-1] ** 2 / 2.0 if spec.term ==
-                                               'takeoff_itae' else 1.0)
+                    held = math.pi if spec.term == 'heading_itae' else cfg.max_error_m
+                    value = held * (t[-1] ** 2 / 2.0 if spec.term in
+                                    ('takeoff_itae', 'heading_itae') else 1.0)
                     per['cost'][i].append(cfg.diverged)
                 else:
                     if drops_s is None:       # the same releases for every vehicle
                         drops_s = [t0 for t0, _, _ in detect_drops(t, batch.mass_kg[k])]
-                    value = flight_term(spec.term, t, error, drops_s, cfg.settle_s)
+                    if spec.term == 'heading_itae':
+                        value, heading_overshoots = heading_steps(
+                            t, batch.yaw_rad[k], batch.attitude_setpoint_rad[k, :, 2],
+                            cfg.settle_s)
+                        per['overshoot'][i].append(math.fsum(
+                            max(0.0, pct - cfg.max_overshoot_pct)
+                            for pct in heading_overshoots) / seeds)
+                    else:
+                        value = flight_term(spec.term, t, error, drops_s, cfg.settle_s)
                     if outlasts_takeoff:
                         change = np.diff(batch.wrench[k, after], axis=0)
                         per['chatter'][i].append(float(np.std(change[:, 0])))
