@@ -1205,10 +1205,13 @@ ABLATION_SETS = {c.name: c for c in COMBINATIONS if c.name not in CONTROLLER_SET
 def _resolve_combination(args: argparse.Namespace, scenario: Scenario) -> None:
     """``--controller NAME`` of an ablation combination: its base set, its estimator (it
     wins over ``--estimator``) and its overrides as the first ``--params-file`` (a file
-    written for the run; what flew is in the run's ``params.yaml`` as always)."""
+    written for the run and removed when the process exits; what flew is in the run's
+    ``params.yaml`` as always)."""
     combination = ABLATION_SETS.get(args.controller or '')
     if combination is None:
         return
+    import atexit
+    import shutil
     import tempfile
 
     from quad_sim.tuning.output import parameter_sections_text
@@ -1216,10 +1219,12 @@ def _resolve_combination(args: argparse.Namespace, scenario: Scenario) -> None:
                 overrides_of(combination, scenario.initial_mass_kg).items()}
     header = [f'{combination.name}: the {combination.base_set} set with {combination.attitude} '
               f'attitude and {combination.position} (quad_sim.analysis.ablation)']
-    path = Path(tempfile.mkdtemp(prefix=f'{combination.name}-')) / f'{combination.name}.yaml'
+    scratch = Path(tempfile.mkdtemp(prefix=f'{combination.name}-'))
+    atexit.register(shutil.rmtree, scratch, ignore_errors=True)   # the nodes have read it
+    path = scratch / f'{combination.name}.yaml'
     path.write_text(parameter_sections_text(sections, header), encoding='utf-8')
     print(f'{combination.name}: the {combination.base_set} set, {combination.attitude} '
-          f'attitude, {combination.position} (overrides: {path})')
+          f'attitude, {combination.position} (its overrides go into the run\'s params.yaml)')
     args.controller = combination.base_set
     args.estimator = combination.estimator
     args.params_files = [str(path), *args.params_files]
