@@ -89,6 +89,18 @@ def test_runs_repeat_and_leave_their_objects_untouched(vehicle):
     assert_same_flight(first.rows[0], run.run())
 
 
+def test_the_heading_is_the_trajectory_s_yaw(vehicle):
+    """``BatchTrajectory.yaw_rad`` (vectorised) is the ZYX yaw the trajectories hold."""
+    flown = BatchRun([OfflineRun(load_scenario('heading', vehicle), name, duration_s=16.0,
+                                 vehicle=vehicle) for name in ('fo_ib', 'pid')]).run()
+    for i in range(2):
+        euler_yaw = flown.trajectory(i).euler_rad[:, 2]
+        np.testing.assert_allclose(flown.yaw_rad[i], euler_yaw, rtol=0.0, atol=1e-12)
+        # It turned: +0.5 rad from 8 s, -0.5 rad from 13 s.
+        at = np.searchsorted(flown.time_s, [12.9, 15.9])
+        np.testing.assert_allclose(flown.yaw_rad[i, at], [0.5, -0.5], atol=0.02)
+
+
 @pytest.mark.parametrize('estimator, field', [('lyapunov', 'mass_kg'), ('kalman', 'variance')])
 def test_a_refused_estimator_step_makes_that_vehicle_s_rows_nan(vehicle, estimator, field):
     scenario = load_scenario('constant_mass', vehicle)

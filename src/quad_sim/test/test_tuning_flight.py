@@ -18,8 +18,10 @@ from quad_sim.analysis.ablation import BY_NAME, NO_ADAPTATION_GAMMA, fly, gains_
 from quad_sim.tuning import cli
 from quad_sim.tuning.config import load_tuning_config, with_conditions
 from quad_sim.analysis.metrics import detect_drops
+from quad_sim.engine import BatchRun, OfflineRun
+from quad_sim.scenario import load_scenario
 from quad_sim.tuning.flight import FlightObjective, flight_term, hand_set_candidate, \
-    ib_equivalent_pid
+    heading_steps, ib_equivalent_pid
 
 SHIPPED = config_dir() / 'tuning.yaml'
 
@@ -133,6 +135,33 @@ def test_flight_terms_against_closed_forms():
         flight_term('overshoot', t, held, drops, 8.0)
 
 
+def test_heading_steps_against_closed_forms():
+    t = np.arange(0.0, 12.0 + 1e-9, 0.002)
+    tau_s, w_s = 0.4, 4.0
+    # The setpoint: 0.5 rad before settle_s (not a step), +0.5 rad at 4 s, -1 rad at 8 s,
+    # followed with the first-order lag tau_s: error -step exp(-(t - t_j) / tau_s).
+    ref = np.select([t < 2.0, t < 4.0, t < 8.0], [0.5, 0.0, 0.5], -0.5)
+    yaw = ref.copy()
+    for t_j, step in ((4.0, 0.5), (8.0, -1.0)):
+        after = t >= t_j
+        yaw[after] -= step * np.exp(-(t[after] - t_j) / tau_s)
+    itae, overshoots = heading_steps(t, yaw, ref, 3.0)
+    # int_0^W tau |s| exp(-tau / T) dtau = |s| T^2 (1 - exp(-W / T) (1 + W / T)), per step
+    one = tau_s ** 2 * (1.0 - np.exp(-w_s / tau_s) * (1.0 + w_s / tau_s))
+    assert itae == pytest.approx((0.5 + 1.0) * one, rel=1e-4)     # trapezoids of 2 ms
+    assert overshoots == [0.0, 0.0]
+    # On the setpoint but 0.1 rad past it on the 0.5 rad step: 20 %; the -1 rad step
+    # overshoots downwards by 0.05 rad: 5 %.
+    bumped = ref + np.where((t > 5.0) & (t < 6.0), 0.1, 0.0) \
+        - np.where((t > 9.0) & (t < 10.0), 0.05, 0.0)
+    assert heading_steps(t, bumped, ref, 3.0)[1] == pytest.approx([20.0, 5.0], rel=1e-9)
+    # Across +-pi the step is the short way round (+0.283 rad), and so is the error.
+    across = np.where(t < 4.0, 3.0, -3.0)
+    itae, overshoots = heading_steps(t, np.full(t.size, 3.0), across, 3.0)
+    assert itae == pytest.approx((2 * np.pi - 6.0) * 8.0 ** 2 / 2, rel=1e-9)
+    assert overshoots == [0.0]
+
+
 def test_the_current_vector_is_the_shipped_file_and_ties_copy_x_into_y(short_config):
     fo = FlightObjective('fo_ib', short_config)
     x = fo.current_vector()
@@ -236,6 +265,39 @@ def test_the_requirements_are_priced_as_the_config_says(tmp_path, short_config):
         + short.tilt_limit_per_s * row['tilt_limit_s'], rel=1e-12)
 
 
+def _heading(flight: dict) -> None:
+    """The heading flight alone, under ideal conditions."""
+    _short(flight)
+    flight['conditions'] = 'ideal'
+    flight['settle_s'] = 6.0
+    flight['flights'] = [{'scenario': 'heading', 'duration_s': 18.0,
+                          'term': 'heading_itae', 'weight': 10.0}]
+
+
+def test_a_heading_flight_scores_the_yaw_steps_of_the_flown_vehicle(tmp_path):
+    config = load_tuning_config(_write(tmp_path, _heading), load_vehicle())
+    flight = config.flight
+    for name in ('fo_ib', 'pid'):
+        objective = FlightObjective(name, config)
+        row = objective.evaluate(objective.current_vector()[None, :]).row(0)
+        # The same vehicle flown on its own, scored by heading_steps.
+        alone = BatchRun([OfflineRun(load_scenario('heading', load_vehicle()), name,
+                                     duration_s=18.0)]).run()
+        itae, overshoots = heading_steps(alone.time_s, alone.yaw_rad[0],
+                                         alone.attitude_setpoint_rad[0, :, 2], 6.0)
+        assert len(overshoots) == 2 and itae > 0.0
+        assert row['heading_itae'] == pytest.approx(itae, rel=1e-12)
+        excess = sum(max(0.0, pct - flight.max_overshoot_pct) for pct in overshoots)
+        assert row['overshoot_excess_pct'] == pytest.approx(excess, rel=1e-12, abs=1e-12)
+        mass_excess = max(0.0, row.get('mass_error', 0.0) - flight.mass_error_tolerance)
+        assert row['cost'] == pytest.approx(
+            10.0 * itae + flight.chatter_per_n * row['chatter_n']
+            + flight.torque_chatter_per_n_m * row['torque_chatter_n_m']
+            + flight.tilt_limit_per_s * row['tilt_limit_s']
+            + flight.overshoot_per_pct * excess + flight.mass_error_per_unit * mass_excess,
+            rel=1e-12)
+
+
 def test_take_off_overshoot_beyond_the_bound_against_a_closed_form(short_config):
     pid = FlightObjective('pid', short_config)
     bound = short_config.flight.max_overshoot_pct
@@ -249,13 +311,23 @@ def test_take_off_overshoot_beyond_the_bound_against_a_closed_form(short_config)
     assert pid._overshoot_excess_pct(t, np.minimum(position, 1.0), np.ones(3)) == 0.0
 
 
-def test_a_diverging_candidate_is_counted_and_costs_the_penalty(short_config):
-    pid = FlightObjective('pid', short_config)
-    # Integral gain 400 against a stiffness of 1: the altitude loop is unstable.
+def _short_bound(flight: dict) -> None:
+    """The short flights, with a 1 m bound on the error."""
+    _short(flight)
+    flight['penalties']['max_error_m'] = 1.0
+
+
+def test_a_diverging_candidate_is_counted_and_costs_the_penalty(tmp_path):
+    config = load_tuning_config(_write(tmp_path, _short_bound), load_vehicle())
+    pid = FlightObjective('pid', config)
+    # Integral gain 400 against a stiffness of 1: the altitude loop is unstable (it
+    # limit-cycles between the thrust limits, 1.3-1.4 m RMS off the path, past the 1 m
+    # bound).
     bad = hand_set_candidate(pid, {'pid.kp_z': 1.0, 'pid.kd_z': 0.5, 'pid.ki_z': 400.0,
                                    'pid.integral_limit_z_m_s': 16.0})
     row = pid.evaluate(bad[None, :]).row(0)
-    flight = short_config.flight
+    flight = config.flight
+    assert flight.max_error_m == 1.0
     assert row['diverged'] == 2                        # both flights, the one noise seed
     assert row['drop_deviation'] == row['path_error'] == flight.max_error_m
     assert row['cost'] == pytest.approx(

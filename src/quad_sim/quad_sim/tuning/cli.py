@@ -468,7 +468,8 @@ def _flight_figures(row: dict) -> str:
     parts += [f'thrust chatter {row["chatter_n"]:.2f} N']
     if 'torque_chatter_n_m' in row:
         parts += [f'torque chatter {row["torque_chatter_n_m"]:.2f} N m',
-                  f'take-off and heading overshoot {row["overshoot_excess_pct"]:.1f} % beyond the bound']
+                  f'take-off and heading overshoot {row["overshoot_excess_pct"]:.1f} % '
+                  'beyond the bound']
     parts += [f'{row["tilt_limit_s"]:.2f} s at the tilt limit', f'{row["diverged"]} diverged']
     if math.isfinite(row.get('mass_error', math.nan)):
         parts.append(f'm-hat {100 * row["mass_error"]:.1f} % off at a flight\'s end (worst)')

@@ -53,6 +53,7 @@ from typing import Optional
 import numpy as np
 
 from quad_common.config import load_schedule, load_vehicle
+from quad_common.kernel_math import wrap_angle_rad
 from quad_common.param_spec import load_node_parameters
 
 from quad_sim.analysis.metrics import (LOWPASS_WINDOW_S, detect_drops, step_response,
@@ -167,10 +168,10 @@ def heading_steps(t: np.ndarray, yaw: np.ndarray, yaw_ref: np.ndarray, settle_s:
     itae, overshoots = 0.0, []
     for j, end in zip(starts, bounds[1:]):
         window = slice(j, end)
-        error = np.angle(np.exp(1j * (yaw[window] - yaw_ref[window])))
+        error = wrap_angle_rad(yaw[window] - yaw_ref[window])
         tau = t[window] - t[j]
         itae += float(np.trapezoid(tau * np.abs(error), tau))
-        step = float(np.angle(np.exp(1j * (yaw_ref[j] - yaw_ref[j - 1]))))
+        step = float(wrap_angle_rad(yaw_ref[j] - yaw_ref[j - 1]))
         beyond = float(np.max(np.sign(step) * error)) if len(tau) else 0.0
         overshoots.append(max(0.0, beyond) / abs(step) * 100.0)
     return itae, overshoots
