@@ -31,7 +31,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import benchlib  # noqa: E402
 
-# topic -> rate Hz at scale 1 (DESIGN.md section 3, config/schedule.yaml).
+# topic -> rate Hz at scale 1 (docs/design.md section 3, config/schedule.yaml).
 RATES_HZ = {'/clock': 500, '/quad/odom': 500, '/quad/rotor_speeds': 500,
             '/quad/wrench_cmd': 500, '/quad/mass_estimate': 100,
             '/quad/disturbance_estimate': 100, '/quad/attitude_setpoint': 100,

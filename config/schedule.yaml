@@ -1,5 +1,5 @@
 # The discrete schedule shared by every node and the offline engine
-# (DESIGN.md section 4). The one place the rates are defined.
+# (docs/design.md section 4). The one place the rates are defined.
 schedule:
   tick_period_s: 0.002          # base tick = odometry rate (500 Hz)
   physics_substeps: 2           # RK4 substeps per tick (1 kHz physics)

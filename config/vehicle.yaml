@@ -1,4 +1,4 @@
-# Vehicle parameters: the one place they are defined (DESIGN.md section 2).
+# Vehicle parameters: the one place they are defined (docs/design.md section 2).
 # Table 1 of the paper, plus documented defaults for what the paper leaves open.
 # SI units; every key is required (a missing key is an error naming it).
 vehicle:

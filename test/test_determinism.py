@@ -1,6 +1,6 @@
 """Lockstep runs are deterministic, and the offline engine flies the same trajectory.
 
-DESIGN.md section 4: two lockstep runs of a scenario record identical
+docs/design.md section 4: two lockstep runs of a scenario record identical
 ``/quad/odom`` messages (under the default ideal conditions the very bytes of
 ``/quad/ground_truth/odom``), and the offline engine's trajectory equals the
 lockstep ROS run's to floating-point round-off (asserted to 1e-9).

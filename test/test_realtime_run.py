@@ -1,7 +1,7 @@
 """A whole run in realtime mode: every node on wall-clock timers, with and without SCHED_FIFO.
 
 Lockstep is what the other system tests fly; this is the mode beside real
-hardware (DESIGN.md section 4). ``--rt-priority`` puts the 500 Hz nodes under
+hardware (docs/design.md section 4). ``--rt-priority`` puts the 500 Hz nodes under
 SCHED_FIFO at P and the 100 Hz ones at P - 1, the recorder and the player
 stay normal (``run_scenario``'s docstring);
 where this user may not, each node says why and flies on, which is checked

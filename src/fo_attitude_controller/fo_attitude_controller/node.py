@@ -13,7 +13,7 @@ Publishes
     (0, 0, U1) and torques (U2, U3, U4), every tick (500 Hz by default).
 
 Lockstep: computes at every tick once odometry stamped t_k is in, and, at the
-ticks where the position controller is due, its setpoints stamped t_k (DESIGN.md
+ticks where the position controller is due, its setpoints stamped t_k (docs/design.md
 section 4, step 4). Realtime: a 500 Hz wall-clock timer on the newest inputs.
 
 Input validation (nothing is clamped: each refused message is logged, one

@@ -7,7 +7,7 @@ below is compiled, once, in :mod:`ib_position_controller.kernel`
 (``_ib_axis``, ``_attitude_from_accel``, ``_control``); the objects here
 hold its parameter and state row. No rclpy, no messages.
 
-Conventions (DESIGN.md section 2): world ENU (z up, gravity along -z), body
+Conventions (docs/design.md section 2): world ENU (z up, gravity along -z), body
 FLU, ZYX Euler angles (roll phi, pitch theta, yaw psi), R = Rz(psi) Ry(theta)
 Rx(phi). The thrust U1 acts along the body z axis, so its world direction is
 R e3 = (c(psi) s(theta) c(phi) + s(psi) s(phi),

@@ -26,7 +26,7 @@ Publishes, every ``schedule.position_every_ticks`` (100 Hz), stamped t_k
     ``/quad/position_controller/tracking_errors`` (geometry_msgs/Vector3Stamped,
     ``world``): x = z9, y = z11, z = z7, reference minus measured position, m.
 
-Time model (DESIGN.md section 4, step 3): lockstep computes at each due tick
+Time model (docs/design.md section 4, step 3): lockstep computes at each due tick
 once odometry stamped t_k and, for ``ib``, the mass estimate stamped t_k are
 in; with ``pid`` nothing waits for an estimator. Realtime: a 100 Hz
 wall-clock timer on the newest inputs, stamped with the ROS clock.

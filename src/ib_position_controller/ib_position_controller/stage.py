@@ -10,7 +10,7 @@ the stage's arrays (:attr:`PositionStage.arrays`) through the same compiled
 tick (:func:`ib_position_controller.kernel.position_step`). One code path for
 the arithmetic is what makes the offline trajectory equal the lockstep ROS run's.
 
-Setpoint semantics (DESIGN.md section 3)
+Setpoint semantics (docs/design.md section 3)
     Each setpoint is validated when it is queued (finite, unit quaternion,
     inside the flight box, trajectory timing): a bad one raises
     :class:`InvalidSetpoint`, whose text starts with the message field and

@@ -38,7 +38,7 @@ def test_direction_matches_rotation_matrix_and_eq_3():
     for roll, pitch, yaw in [(0.1, -0.2, 0.3), (-0.4, 0.25, 2.9), (0.0, 0.5, -1.7)]:
         assert thrust_direction_world(roll, pitch, yaw) == pytest.approx(
             rotation_e3(roll, pitch, yaw), abs=1e-12)
-        # Eq. (3) with the y typo fixed (DESIGN.md section 2).
+        # Eq. (3) with the y typo fixed (docs/design.md section 2).
         ex = math.sin(pitch) * math.cos(roll) * math.cos(yaw) + math.sin(roll) * math.sin(yaw)
         ey = math.sin(pitch) * math.cos(roll) * math.sin(yaw) - math.sin(roll) * math.cos(yaw)
         assert thrust_direction_world(roll, pitch, yaw)[:2] == pytest.approx((ex, ey))

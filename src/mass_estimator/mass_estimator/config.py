@@ -7,7 +7,7 @@ mapping with strict keys, and a misspelt key or an invalid value raises
 ``quad_common.config.ConfigError`` naming the key and the value.
 
 The mass bounds are not parameters of the estimators: they are vehicle facts
-(``VehicleParams.airframe_mass_kg`` and ``max_takeoff_mass_kg``, DESIGN.md
+(``VehicleParams.airframe_mass_kg`` and ``max_takeoff_mass_kg``, docs/design.md
 section 2) and are passed to the estimator constructors, whose
 ``from_vehicle`` class methods read them from the vehicle.
 """

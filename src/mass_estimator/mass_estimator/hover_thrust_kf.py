@@ -14,7 +14,7 @@ the inverse mass, which makes the measurement linear:
 (Eq. 13 with D = 0). a_z is the world vertical acceleration from
 differencing the world vertical velocity over the estimator period; H uses
 the wrench commands that acted over that same period (the previous ones,
-DESIGN.md section 4), averaged with :class:`VerticalThrustAverager`.
+docs/design.md section 4), averaged with :class:`VerticalThrustAverager`.
 
 Per step:
 

@@ -41,7 +41,7 @@ zeta_z << gamma g^2 leaves the mass estimate with the larger share.
 Discrete form
 -------------
 One forward-Euler step per estimator period dt with the z8 and B_z of the
-position controller's previous due tick (DESIGN.md section 4: the estimator
+position controller's previous due tick (docs/design.md section 4: the estimator
 computes m_hat_k before the controller computes at tick k), then projection
 onto [airframe mass, maximum take-off mass]. Projection of an Euler step is
 the discrete form of the usual projection operator: it keeps m_tilde^2 from

@@ -28,7 +28,7 @@ Publishes, every ``schedule.estimator_every_ticks`` (100 Hz), stamped t_k
     std_msgs/Float64MultiArray, so each status sample carries the tick it
     belongs to in a bag and lines up with the estimate exactly.
 
-Time model (DESIGN.md section 4, step 2): lockstep computes at each due tick
+Time model (docs/design.md section 4, step 2): lockstep computes at each due tick
 k once odometry stamped t_k is in and
 
 - ``lyapunov``: the altitude terms of the position controller's previous due

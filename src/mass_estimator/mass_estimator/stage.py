@@ -8,7 +8,7 @@ odometry and the position controller's altitude terms
 (:meth:`EstimatorStage.step`); the engine makes the same calls with the same
 values, so both compute the same m_hat to the last bit.
 
-Time model (DESIGN.md section 4, step 2)
+Time model (docs/design.md section 4, step 2)
     ``lyapunov``: Eq. (34) integrates the altitude terms of the position
     controller's previous due tick; none at tick 0 (m_hat then follows the
     known rate a only), and terms older than ``terms_max_age_s`` are not

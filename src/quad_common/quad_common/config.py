@@ -1,7 +1,7 @@
 """Project configuration files: vehicle parameters and the discrete schedule.
 
 Pure module (no rclpy). ``config/vehicle.yaml`` and ``config/schedule.yaml``
-are the single source of these facts (DESIGN.md sections 1, 2 and 4); every
+are the single source of these facts (docs/design.md sections 1, 2 and 4); every
 node, the offline engine and the tests read them through this module.
 
 Errors raise :class:`ConfigError`, whose message names the file, the key and
@@ -221,7 +221,7 @@ class VehicleParams:
 
 @dataclass(frozen=True)
 class Schedule:
-    """The lockstep schedule of DESIGN.md section 4, in integer ticks.
+    """The lockstep schedule of docs/design.md section 4, in integer ticks.
 
     Time is counted in ticks of ``tick_period_s``; tick k starts at
     ``k * tick_ns`` nanoseconds of simulation time. Integer nanoseconds keep

@@ -1,4 +1,4 @@
-"""The lockstep tick helper every node shares (DESIGN.md section 4). Pure.
+"""The lockstep tick helper every node shares (docs/design.md section 4). Pure.
 
 In lockstep mode the simulator owns time: it publishes odometry stamped t_k
 and waits for the commands stamped t_k. Every other node does the mirror
@@ -18,7 +18,7 @@ logic once:
 - :class:`EventQueue` buffers stamped commands and events (setpoints,
   payload drops) and hands each out at the first tick at or after its stamp.
 
-Messages out of time order (DESIGN.md section 3):
+Messages out of time order (docs/design.md section 3):
 
 - a stream input stamped before both the newest valid message of that input
   and the newest tick already released cannot be used by any tick to come
@@ -329,7 +329,7 @@ class TickGate:
         stamp_ns = self.schedule.tick_time_ns(tick)
         if missing:
             self.missed_deadlines += 1
-            # Go on with the newest input there is, as DESIGN.md section 4 says.
+            # Go on with the newest input there is, as docs/design.md section 4 says.
             inputs = tuple(self._newest_usable(b, stamp_ns) for b in self._buffers)
         else:
             inputs = tuple(b.at_or_before(stamp_ns) for b in self._buffers)

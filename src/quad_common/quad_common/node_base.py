@@ -1,6 +1,6 @@
 """ROS glue shared by the controller and estimator nodes.
 
-:class:`TickedNode` runs a node's computation on the schedule of DESIGN.md
+:class:`TickedNode` runs a node's computation on the schedule of docs/design.md
 section 4 with one code path for both time modes:
 
 - ``lockstep``: inputs go through a :class:`~quad_common.lockstep.TickGate`;
@@ -164,7 +164,7 @@ class TickedNode(Node):
     """Base class: parameters ``mode`` and ``config_dir``, schedule, inputs, summary."""
 
     def __init__(self, node_name: str, **kwargs):
-        # Contract topics are relative names in /quad (DESIGN.md section 3);
+        # Contract topics are relative names in /quad (docs/design.md section 3);
         # `--ros-args -r __ns:=/other` moves the whole node.
         kwargs.setdefault('namespace', NAMESPACE)
         super().__init__(node_name, **kwargs)
@@ -550,9 +550,10 @@ PROFILE_ENV = 'QUAD_PROFILE_DIR'
 def make_executor():
     """The executor the nodes spin: ``events`` (default) or ``single``.
 
-    rclpy's EventsExecutor roughly halves message latency here (DESIGN.md
-    section 9); its ``spin()`` without a timeout ignores signals, so every
-    loop in this project steps it with ``spin_once(timeout_sec=...)``.
+    rclpy's EventsExecutor roughly halves message latency (measured between
+    processes on the build machine); its ``spin()`` without a timeout ignores
+    signals, so every loop in this project steps it with
+    ``spin_once(timeout_sec=...)``.
     ``QUAD_EXECUTOR=single`` selects the SingleThreadedExecutor.
     """
     kind = os.environ.get(EXECUTOR_ENV, 'events')

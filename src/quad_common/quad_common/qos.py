@@ -1,4 +1,4 @@
-"""QoS profiles of the contract (DESIGN.md section 3).
+"""QoS profiles of the contract (docs/design.md section 3).
 
 Everything is reliable (lockstep loses nothing) and volatile: subscribers
 request volatile durability so that any publisher matches, including a

@@ -6,7 +6,7 @@ Each side matches when its participant receives the other side's endpoint
 announcement, and on a busy machine the two can be seconds apart. A third
 node's view of the graph (the simulator's) therefore does not tell that a
 link between two other nodes carries data yet: the first sample on a
-half-matched link is lost, and with volatile durability (DESIGN.md section
+half-matched link is lost, and with volatile durability (docs/design.md section
 3) it is never re-sent, which in lockstep is a missed deadline at tick 0.
 
 So each lockstep node checks its own ends (its inputs have matched a

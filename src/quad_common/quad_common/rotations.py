@@ -1,6 +1,6 @@
 """Attitude conversions shared by the plant and the controllers (pure).
 
-Conventions (DESIGN.md section 2): ZYX Euler angles (roll phi about x, pitch
+Conventions (docs/design.md section 2): ZYX Euler angles (roll phi about x, pitch
 theta about y, yaw psi about z), R = Rz(psi) Ry(theta) Rx(phi) maps
 ``base_link`` (FLU) vectors into ``world`` (ENU); quaternions are in ROS order
 (x, y, z, w) and represent the same body-to-world rotation. The third column

@@ -1,4 +1,4 @@
-"""Topic names and message types of the contract (DESIGN.md section 3).
+"""Topic names and message types of the contract (docs/design.md section 3).
 
 The one place topic names are written. Names are relative to the ``/quad``
 namespace so that a node started with ``--ros-args -r __ns:=/other`` moves as
@@ -34,7 +34,7 @@ ATTITUDE_SETPOINT = 'attitude_setpoint'
 THRUST_SETPOINT = 'thrust_setpoint'
 WRENCH_CMD = 'wrench_cmd'
 
-# Controller-internal signals (DESIGN.md section 3 allows /quad/<node>/...).
+# Controller-internal signals (docs/design.md section 3 allows /quad/<node>/...).
 # The position controller publishes the altitude backstepping terms that the
 # Lyapunov mass law (Eq. 34) needs: x = z8, y = bracket of Eq. (32), z = z7.
 POSITION_CTRL_ALTITUDE_TERMS = 'position_controller/altitude_terms'
@@ -94,12 +94,12 @@ CONTRACT_TOPICS: tuple[TopicSpec, ...] = (
 
 TOPIC_TYPES: dict[str, str] = {spec.absolute: spec.type_name for spec in CONTRACT_TOPICS}
 
-#: Commands and events (DESIGN.md section 3): stamped with the time they take
+#: Commands and events (docs/design.md section 3): stamped with the time they take
 #: effect, a zero stamp meaning "at the next tick". Every other stamped topic
 #: is a stream whose stamp is the tick it belongs to.
 EVENT_TOPICS = (SETPOINT_POSE, SETPOINT_TRAJECTORY, PAYLOAD_DROP, PAYLOAD_FLOW,
                 DISTURBANCE_FORCE)
 
-# Payload flow: the joint name the simulator looks for (DESIGN.md section 3).
+# Payload flow: the joint name the simulator looks for (docs/design.md section 3).
 PAYLOAD_FLOW_JOINT = 'payload_flow'
 ROTOR_JOINT_NAMES = ('rotor_1', 'rotor_2', 'rotor_3', 'rotor_4')

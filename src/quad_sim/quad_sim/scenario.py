@@ -1,4 +1,4 @@
-"""Scenarios: the paper's experiments as data (DESIGN.md section 5). Pure.
+"""Scenarios: the paper's experiments as data (docs/design.md section 5). Pure.
 
 A scenario file ``config/scenarios/<name>.yaml`` has one top-level key,
 ``scenario``, holding:

@@ -2,7 +2,7 @@
 
 No ROS. One function, :func:`fly`, steps the controller cores on the
 nonlinear 6-DOF :class:`quad_sim.plant.model.Plant` on the lockstep schedule of
-DESIGN.md section 4, so that what these tests measure is what the ROS nodes
+docs/design.md section 4, so that what these tests measure is what the ROS nodes
 would fly. At tick k (t_k = k * tick):
 
 1. apply the events due at t_k (payload drops, flow, disturbance forces);
@@ -203,7 +203,7 @@ def fly(plant: Plant, attitude, duration_s: float, *, position=None, estimator=N
         mass_rate: Callable[[float], float] | None = None,
         tick_s: float = TICK_S, position_every: int = SCHEDULE.position_every_ticks,
         initial_mass_kg: Optional[float] = None) -> Trace:
-    """Run the DESIGN.md section 4 loop for ``duration_s`` and record every tick.
+    """Run the docs/design.md section 4 loop for ``duration_s`` and record every tick.
 
     Parameters
     ----------

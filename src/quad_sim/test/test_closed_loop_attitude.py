@@ -2,7 +2,7 @@
 
 The attitude cores (FOPI/FOPD cascade with Oustaloup or Grunwald-Letnikov
 operators, and the PID cascade) fly the nonlinear 6-DOF plant at 500 Hz
-(DESIGN.md section 4), airborne at z = 1 m, 25 kg. There is no position
+(docs/design.md section 4), airborne at z = 1 m, 25 kg. There is no position
 controller: the collective thrust is m g / (cos(phi) cos(theta)) of the
 measured attitude, so the vehicle holds its altitude and the attitude
 dynamics are those of the rigid body plus mixer (thrust does not couple into

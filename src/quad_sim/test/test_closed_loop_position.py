@@ -1,7 +1,7 @@
 """Closed loop, full cascade: take-off from rest on the ground to (1, 1, 1) (paper Fig. 6-7).
 
 25 kg (full load), the vehicle resting at the origin, a pose setpoint
-(1, 1, 1) at t = 0, 8 s of flight on the DESIGN.md section 4 schedule:
+(1, 1, 1) at t = 0, 8 s of flight on the docs/design.md section 4 schedule:
 
 * ``fo_ib``: FOPI/FOPD attitude cascade + integral backstepping + the
   Lyapunov mass law (Eq. 34) starting from m_hat = 9 kg (the airframe);

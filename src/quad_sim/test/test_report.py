@@ -657,7 +657,10 @@ def test_bag_scenario_that_cannot_be_loaded_is_a_note_not_an_error(tmp_path):
 
 
 def test_metrics_module_is_pure():
-    """The math imports neither rclpy nor messages nor the bag reader (DESIGN.md section 1)."""
+    """The math imports neither rclpy nor messages nor the bag reader.
+
+    docs/design.md section 1: pure math apart from ROS glue.
+    """
     code = ('import sys, quad_sim.analysis.metrics; '
             'print(sorted(m for m in sys.modules if m.startswith(("rclpy", "quad_sim.bag")) '
             'or m.endswith("_msgs")))')

@@ -4,7 +4,7 @@ The report tool (:mod:`quad_sim.analysis.report`) reads a bag into a
 :class:`RunSignals` and calls :func:`analyse_run`; every building block is
 also usable on its own. No rclpy, no messages, no files.
 
-Definitions (DESIGN.md section 6, the paper's section 5)
+Definitions (docs/design.md section 6, the paper's section 5)
 -------------------------------------------------------
 Times are sim-time seconds. Errors are reference minus measurement,
 ``e = r - y``, as the position controller's z7, z9, z11.

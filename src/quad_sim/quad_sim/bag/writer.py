@@ -2,7 +2,7 @@
 
 Writes a bag directory ``<dir>/metadata.yaml`` + ``<dir>/<dir name>_0.mcap``
 that ``ros2 bag info/play``, Foxglove and the ``rosbags`` package open, laid
-out like rosbag2's MCAP storage plugin writes it (DESIGN.md section 9):
+out like rosbag2's MCAP storage plugin writes it (docs/design.md section 6):
 
 - profile ``ros2``; one schema per type, encoding ``ros2msg``, data = the
   concatenated ``.msg`` text (:mod:`quad_sim.bag.msgdefs`); one channel per
@@ -356,7 +356,7 @@ class BagWriter:
         since the last one (default 1 s; 0 = after every message; None = by
         size only). Bounds what a SIGKILL can lose in slow recordings.
     compression : {'zstd', 'lz4', 'none'}, optional
-        Chunk compression (default zstd, as DESIGN.md section 6 asks).
+        Chunk compression (default zstd, as docs/design.md section 6 asks).
     custom_data : mapping of str to str, optional
         rosbag2 ``custom_data`` entries.
     ros_distro : str, optional

@@ -9,7 +9,7 @@ The names users need are here: ``from quad_sim.engine.offline import OfflineRun,
 
 There is no kernel here: each
 vehicle's arrays are copies of its objects' own, stepped by the one
-implementation each object steps itself (DESIGN.md section 1: the
+implementation each object steps itself (docs/design.md section 1: the
 controller math stays in its package):
 
 * :mod:`quad_sim.plant.kernel`: the plant (what

@@ -7,7 +7,7 @@ build theirs (a vehicle's configuration, gains and scenario come from the
 same files and ``build_*`` functions), and each vehicle's arrays are copies
 of its objects' own (the plant's record and queued events, each stage's
 record), stepped by the very kernels the objects step, on the nodes'
-schedule (DESIGN.md section 4):
+schedule (docs/design.md section 4):
 
 1. the simulator applies the events due at t_k; odometry_k (the measurement:
    the truth, or the state estimate of the conditions' sensor model; the

@@ -1,6 +1,6 @@
 """``scenario_player``: publishes a scenario's setpoints and events on the contract topics.
 
-Publishes (reliable, volatile; DESIGN.md section 3)
+Publishes (reliable, volatile; docs/design.md section 3)
     ``/quad/setpoint/pose`` (PoseStamped), ``/quad/setpoint/trajectory``
     (MultiDOFJointTrajectory), ``/quad/payload/drop`` (InertiaStamped),
     ``/quad/payload/flow`` (JointTrajectory), ``/quad/disturbance/force``

@@ -5,7 +5,7 @@ Usage::
     bag_record [-o DIR] [--all] [--topics TOPIC [TOPIC ...]] [--mode lockstep|realtime]
                [--log-time auto|stamp|receive] [--ros-args -p NAME:=VALUE ...]
 
-Without ``--topics`` every contract topic of DESIGN.md section 3
+Without ``--topics`` every contract topic of docs/design.md section 3
 (:data:`quad_common.topics.CONTRACT_TOPICS`) is recorded into ``DIR``
 (default ``rosbag2_YYYY_MM_DD-HH_MM_SS``, as rosbag2 names it), which must be
 new or empty. Each option is also a parameter of the node ``bag_recorder``

@@ -1,4 +1,4 @@
-"""``quad_sim_node``: the plant as a ROS 2 node (DESIGN.md sections 3 and 4).
+"""``quad_sim_node``: the plant as a ROS 2 node (docs/design.md sections 3 and 4).
 
 Publishes
     ``/clock`` (rosgraph_msgs/Clock, every tick, lockstep only),
@@ -523,7 +523,7 @@ class QuadSimNode(Node):
         return self.links.missing()
 
     def wait_for_peers(self, executor, stop) -> bool:
-        """Start-up barrier (DESIGN.md section 4); False if it timed out."""
+        """Start-up barrier (docs/design.md section 4); False if it timed out."""
         started = time.monotonic()
         missing = self._barrier_met()
         while missing is not None and not stop:

@@ -8,7 +8,7 @@ class validates and reports; every substep is computed by
 its ``PLANT`` dtype), the same compiled code the batch engine and the tuner
 step.
 
-Ground contact (DESIGN.md section 2) is an exact constraint, not a spring:
+Ground contact (docs/design.md section 2) is an exact constraint, not a spring:
 
 * Resting: position, attitude and the zero velocities / rates are held
   exactly; torques and horizontal forces are carried by the ground (the

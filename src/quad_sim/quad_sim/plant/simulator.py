@@ -1,6 +1,6 @@
 """The simulator's tick logic, shared by ``quad_sim_node`` and the offline engine.
 
-Pure (no rclpy). One tick k of DESIGN.md section 4, seen from the plant:
+Pure (no rclpy). One tick k of docs/design.md section 4, seen from the plant:
 
 1. :meth:`SimulatorCore.begin_tick` applies every event due at t_k (payload
    drops, flow profiles, disturbance forces, in stamp order) and returns what

@@ -3,7 +3,7 @@
 The paper tunes the FOPI/FOPD gains and orders on the ITAE criterion
 (section 3.1, Fig. 4). Here every candidate flies the same experiments
 (``config/tuning.yaml``), each from hover at rest, level, at the
-experiment's payload, on the 500 Hz schedule of DESIGN.md section 4:
+experiment's payload, on the 500 Hz schedule of docs/design.md section 4:
 
 * a step of ``step_deg`` on one attitude axis (the others held at 0), one
   experiment per axis in ``step_axes``;
