@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Duration
+from mcap.reader import make_reader
 from geometry_msgs.msg import Transform, Twist
 from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
@@ -626,8 +627,14 @@ def test_corrupt_bag_exits_1_with_one_clear_line(bags, tmp_path):
     bad = tmp_path / 'bad' / 'bag'
     write_run_bag(bad, PID)
     mcap = next(bad.glob('*.mcap'))
+    # Damage the middle of the middle chunk (the bytes between chunks are message
+    # indexes, which reading by chunk does not need: damage there is no loss).
+    with mcap.open('rb') as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    chunk = chunks[len(chunks) // 2]
+    middle = chunk.chunk_start_offset + chunk.chunk_length // 2
     data = bytearray(mcap.read_bytes())
-    data[len(data) // 2:len(data) // 2 + 64] = b'\0' * 64  # damage a chunk in the middle
+    data[middle:middle + 64] = b'\0' * 64
     mcap.write_bytes(bytes(data))
     result = _run_cli(bad, '--out', tmp_path / 'out', '--no-figures')
     assert result.returncode == 1
