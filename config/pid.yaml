@@ -3,34 +3,43 @@
 # orchestrator sets nominal_mass_kg); no mass estimator. ROS 2 parameter file,
 # one section per node, read by the nodes and the offline engine alike. Gains
 # not listed keep the defaults of the packages' gain dataclasses.
+#
+# Every gain below is the winner (gwo, seed 2) of the same tuning run that
+# tuned the fo_ib set, with the same algorithms, budget, seeds, flights and
+# cost (docs/results/tune_heading/):
+#   tune_gains --stage flight --algorithm all --budget 400 --runs 2 --seed 1 --jobs 2
+# Cost 19.81 (the fo_ib set's winner: 16.43; a PID hand-set to the tuned
+# backstepping gains' PID equivalents: 25.36). Under ideal: 11.4 mm per
+# 2.5 kg drop (worst of six). The mass stays fixed at the scenario's initial
+# mass: the altitude integral carries each drop. Pitch flies roll's gains,
+# y flies x's; the x/y integrator limit sits at its search bound (0.1 m s).
 /quad/attitude_controller:
   ros__parameters:
     controller: pid
     setpoint_timeout_s: 0.5
-    # Cascade PID gains: the package defaults (fo_attitude_controller/gains.py),
-    # designed from bandwidth times inertia by the same rule as the FOPID's.
-    # The gains tune_gains found on ITAE with the same budget as the FOPID's
-    # (roll rate kp 2.58) limit-cycle with a 2 ms old state estimate and a
-    # 20 ms rotor lag, as the tuned FOPID does (docs/conditions.md).
+    pid.roll_angle.kp: 18.3884
+    pid.roll_angle.ki: 5.13981
+    pid.roll_rate.kp: 1.18419
+    pid.roll_rate.ki: 2.43832
+    pid.roll_rate.kd: 0.0106067
+    pid.pitch_angle.kp: 18.3884
+    pid.pitch_angle.ki: 5.13981
+    pid.pitch_rate.kp: 1.18419
+    pid.pitch_rate.ki: 2.43832
+    pid.pitch_rate.kd: 0.0106067
+    pid.yaw_angle.kp: 15.5263
+    pid.yaw_angle.ki: 2.72907
+    pid.yaw_rate.kp: 1.07357
+    pid.yaw_rate.ki: 1.47828
+    pid.yaw_rate.kd: 0.00476481
 /quad/position_controller:
   ros__parameters:
     controller: pid
-    # The winner (gwo, seed 1) of the flight-stage tuning run that also tuned
-    # the fo_ib set's position loop and estimator, with the same algorithms,
-    # budget, seeds, flights and cost (docs/results/tune_flight/,
-    # src/quad_sim/quad_sim/tuning/README.md):
-    #   tune_gains --stage flight --algorithm all --budget 300 --runs 2 --seed 1
-    # Cost 9.72 under realistic conditions (the untuned defaults kp 8, ki 0.3,
-    # kd 4: 22.11; a PID hand-set to the tuned backstepping gains' PID
-    # equivalents: 15.03): take-off ITAE 2.35 m s^2, 30.3 mm per 2.5 kg drop
-    # (worst of six), 56 mm under a force step, 28 mm RMS along the
-    # rectangle, 3.8 N of thrust chatter. The mass stays fixed at the
-    # scenario's initial mass: the altitude integral carries each drop.
-    pid.kp_z: 35.6712
-    pid.ki_z: 30.7208
-    pid.kd_z: 21.9521
-    pid.integral_limit_z_m_s: 4.4341
-    pid.kp_xy: 25.7079
-    pid.ki_xy: 51.7463
-    pid.kd_xy: 11.0341
-    pid.integral_limit_xy_m_s: 5.45682
+    pid.kp_z: 67.8937
+    pid.ki_z: 33.4425
+    pid.kd_z: 23.3501
+    pid.integral_limit_z_m_s: 10.0101
+    pid.kp_xy: 19.2566
+    pid.ki_xy: 53.9068
+    pid.kd_xy: 12.5191
+    pid.integral_limit_xy_m_s: 0.1

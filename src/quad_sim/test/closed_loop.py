@@ -23,7 +23,7 @@ would fly. At tick k (t_k = k * tick):
    substeps.
 
 Also small metric helpers (settling time, overshoot, time to stay in a band),
-the hover start state, the controller factories and the recommended gains.
+the hover start state, the controller factories and the shipped gains.
 """
 
 from __future__ import annotations
@@ -35,16 +35,17 @@ from typing import Callable, Mapping, Optional, Sequence
 import numpy as np
 
 from quad_common.config import load_schedule, load_vehicle
-from quad_common.param_spec import from_mapping
+from quad_common.param_spec import from_mapping, from_section
 from quad_common.rotations import quaternion_to_euler
 from quad_sim.plant.model import Plant
 
 from fo_attitude_controller.cascade import (FOCascadeAttitudeController,
                                             PIDCascadeAttitudeController)
-from fo_attitude_controller.gains import FOAttitudeGains, FOPIGains, FractionalMethodConfig
+from fo_attitude_controller.gains import (FOAttitudeGains, FractionalMethodConfig,
+                                          PIDAttitudeGains)
 from ib_position_controller.backstepping import (BacksteppingGains, ConversionParams,
                                                  IntegralBacksteppingController)
-from ib_position_controller.pid_position import PidPositionController
+from ib_position_controller.pid_position import PidPositionController, PidPositionGains
 from ib_position_controller.reference import PositionReference
 from mass_estimator.config import HoverThrustKfParams, LyapunovMassParams
 from mass_estimator.hover_thrust_kf import HoverThrustKalmanFilter, VerticalThrustAverager
@@ -57,30 +58,30 @@ G = VEHICLE.gravity_m_s2
 # The position controller's and the estimators' period on the default schedule.
 POSITION_DT_S = TICK_S * SCHEDULE.position_every_ticks
 
-# -- the flight gains: what config/fo_ib.yaml sets over the packages' defaults ----------
-# (read from the file, so that these tests check the gains that actually fly)
-def _flight_overrides(node: str, prefix: str) -> dict:
+# -- the shipped gains: config/fo_ib.yaml and config/pid.yaml, read whole ---------------
+# (read from the files, so that these tests check the gains that actually fly)
+def _shipped_values(set_name: str, node: str) -> dict:
     from quad_common.config import config_dir
     from quad_common.param_spec import load_node_parameters
-    values = load_node_parameters(config_dir() / 'fo_ib.yaml', f'/quad/{node}')
+    return load_node_parameters(config_dir() / f'{set_name}.yaml', f'/quad/{node}')
+
+
+def _shipped_overrides(set_name: str, node: str, prefix: str) -> dict:
+    values = _shipped_values(set_name, node)
     return {k[len(prefix):]: v for k, v in values.items() if k.startswith(prefix)}
 
 
-# The file's roll-angle gains over the package defaults (it may set none).
-_ANGLE = {'kp': FOPIGains().kp, 'ki': FOPIGains().ki,
-          **_flight_overrides('attitude_controller', 'fopid.roll_angle.')}
-RECOMMENDED_ANGLE_GAINS = FOPIGains(kp=_ANGLE['kp'], ki=_ANGLE['ki'], lambda_=0.9,
-                                    rate_limit_rad_s=4.0)
-RECOMMENDED_BACKSTEPPING = _flight_overrides('position_controller', 'ib.')
-RECOMMENDED_LYAPUNOV = _flight_overrides('mass_estimator', 'lyapunov.')
+def shipped_attitude_gains(kind: str) -> FOAttitudeGains | PIDAttitudeGains:
+    """The attitude gains the ``fo_ib`` set ('fopid', 'fopid_gl') or ``pid`` set flies."""
+    set_name, cls, prefix = (('pid', PIDAttitudeGains, 'pid') if kind == 'pid'
+                             else ('fo_ib', FOAttitudeGains, 'fopid'))
+    return from_section(cls, _shipped_values(set_name, 'attitude_controller'), prefix,
+                        f'config/{set_name}.yaml')
 
 
-def recommended_attitude_gains(base: FOAttitudeGains | None = None) -> FOAttitudeGains:
-    """``base`` (default gains) with :data:`RECOMMENDED_ANGLE_GAINS` on roll and pitch."""
-    base = base or FOAttitudeGains()
-    return FOAttitudeGains(RECOMMENDED_ANGLE_GAINS, RECOMMENDED_ANGLE_GAINS, base.yaw_angle,
-                           base.roll_rate, base.pitch_rate, base.yaw_rate, base.anti_windup,
-                           base.fractional)
+SHIPPED_BACKSTEPPING = _shipped_overrides('fo_ib', 'position_controller', 'ib.')
+SHIPPED_LYAPUNOV = _shipped_overrides('fo_ib', 'mass_estimator', 'lyapunov.')
+SHIPPED_PID_POSITION = _shipped_overrides('pid', 'position_controller', 'pid.')
 
 
 @dataclass
@@ -161,9 +162,10 @@ def backstepping(dt_s: float, **gains) -> IntegralBacksteppingController:
     return IntegralBacksteppingController(gains, conversion(), dt_s)
 
 
-def pid_position(nominal_mass_kg: float, dt_s: float) -> PidPositionController:
-    """PID position baseline with the fixed nominal mass."""
-    return PidPositionController(None, conversion(), nominal_mass_kg, dt_s)
+def pid_position(nominal_mass_kg: float, dt_s: float, **gains) -> PidPositionController:
+    """PID position baseline with the fixed nominal mass; ``gains`` override the defaults."""
+    gains = from_mapping(PidPositionGains, gains, 'pid')
+    return PidPositionController(gains, conversion(), nominal_mass_kg, dt_s)
 
 
 def lyapunov(initial_mass_kg: float, dt_s: float, **params) -> LyapunovMassEstimator:

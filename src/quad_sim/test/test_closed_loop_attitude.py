@@ -19,9 +19,9 @@ P action alone the roll error would be tau / (kp_rate kp_angle) = 0.45
 degree (default FOPID); the integral action must bring it back within 0.2
 degree within 2 s. The FO rate loop is a PD (paper Fig. 3), so only the
 angle loop's FOPI integrates, and with its default ki = 2 (lambda = 0.9)
-that takes 7.2 s: the default-gain test fails on purpose (see the
-assertion message); kp = 25, ki = 20 on roll/pitch fixes it without hurting
-the step (:data:`closed_loop.RECOMMENDED_ANGLE_GAINS`).
+that takes 7.2 s (a test says so). Each case flies the packages' default
+gains and the shipped ones (config/fo_ib.yaml, config/pid.yaml, read whole
+by :func:`closed_loop.shipped_attitude_gains`).
 """
 
 from __future__ import annotations
@@ -44,17 +44,15 @@ KINDS = ('fopid', 'fopid_gl', 'pid')
 AXES = ('roll', 'pitch', 'yaw')
 
 
-def _gains(kind: str, recommended: bool):
-    if not recommended or kind == 'pid':
-        return None
-    return cl.recommended_attitude_gains()
+def _gains(kind: str, shipped: bool):
+    return cl.shipped_attitude_gains(kind) if shipped else None
 
 
 @lru_cache(maxsize=None)
-def step_response(kind: str, axis: int, recommended: bool = False) -> dict:
+def step_response(kind: str, axis: int, shipped: bool = False) -> dict:
     """Fly one 10 degree step; return its metrics (degrees, seconds, percent)."""
     plant = cl.hover_plant((0.0, 0.0, 1.0))
-    ctrl = cl.attitude_controller(kind, gains=_gains(kind, recommended))
+    ctrl = cl.attitude_controller(kind, gains=_gains(kind, shipped))
 
     def setpoint(t):
         sp = [0.0, 0.0, 0.0]
@@ -76,10 +74,10 @@ def step_response(kind: str, axis: int, recommended: bool = False) -> dict:
 
 
 @lru_cache(maxsize=None)
-def torque_rejection(kind: str, recommended: bool = False) -> dict:
+def torque_rejection(kind: str, shipped: bool = False) -> dict:
     """Hold level attitude under a 0.05 N m moment about x; return the roll error metrics."""
     plant = cl.hover_plant((0.0, 0.0, 1.0))
-    ctrl = cl.attitude_controller(kind, gains=_gains(kind, recommended))
+    ctrl = cl.attitude_controller(kind, gains=_gains(kind, shipped))
     tr = cl.fly(plant, ctrl, TORQUE_AT_S + TORQUE_WINDOW_S,
                 torque_disturbance=lambda t: (TORQUE_N_M if t >= TORQUE_AT_S else 0.0, 0.0, 0.0))
     after = tr.t >= TORQUE_AT_S
@@ -93,27 +91,25 @@ def torque_rejection(kind: str, recommended: bool = False) -> dict:
     }
 
 
-def _print_steps(recommended: bool) -> None:
+def _print_steps(shipped: bool) -> None:
     rows = []
     for kind in KINDS:
         for axis, name in enumerate(AXES):
-            m = step_response(kind, axis, recommended)
+            m = step_response(kind, axis, shipped)
             rows.append((kind, name, m['settling_s'], m['overshoot_pct'], m['error_3s_deg'],
                          m['cross_axis_deg'], m['peak_torque_n_m']))
-    gains = 'recommended roll/pitch angle gains' if recommended else 'default gains'
-    print(cl.table(f'attitude 10 deg step, {gains} (PID always default)',
+    gains = 'shipped gains (config/fo_ib.yaml, config/pid.yaml)' if shipped else 'default gains'
+    print(cl.table(f'attitude 10 deg step, {gains}',
                    ('ctrl', 'axis', 'settle_s', 'overshoot_%', 'err@3s_deg', 'cross_deg',
                     'peak_U_Nm'), rows))
 
 
 def _print_torque() -> None:
     rows = []
-    for recommended in (False, True):
+    for shipped in (False, True):
         for kind in KINDS:
-            if kind == 'pid' and recommended:
-                continue
-            m = torque_rejection(kind, recommended)
-            rows.append((kind, 'recommended' if recommended else 'default', m['peak_deg'],
+            m = torque_rejection(kind, shipped)
+            rows.append((kind, 'shipped' if shipped else 'default', m['peak_deg'],
                          m['within_0.2deg_after_s'], m['error_2s_deg'], m['error_4s_deg']))
     print(cl.table(f'{TORQUE_N_M} N m moment about x from t = {TORQUE_AT_S} s (roll error)',
                    ('ctrl', 'gains', 'peak_deg', 'in_0.2deg_after_s', 'err@2s_deg',
@@ -128,30 +124,28 @@ def report():
     _print_torque()
 
 
-# The PID baseline flies its default gains, so it has no 'recommended' case;
-# the Grunwald-Letnikov variant's flight-gain step is its own test (below).
-CASES = [(kind, recommended) for kind in KINDS for recommended in (False, True)
-         if not (kind in ('pid', 'fopid_gl') and recommended)]
+# The Grunwald-Letnikov variant's step with the shipped gains is its own test (below).
+CASES = [(kind, shipped) for kind in KINDS for shipped in (False, True)
+         if not (kind == 'fopid_gl' and shipped)]
 
 
 @pytest.mark.parametrize('axis', range(3), ids=AXES)
-@pytest.mark.parametrize('kind, recommended', CASES,
-                         ids=[f'{k}-{"flight" if r else "default"}' for k, r in CASES])
-def test_ten_degree_step_settles_without_overshoot(kind, axis, recommended):
-    """2 % settling < 1 s (1.3 s with the flight gains), overshoot < 10 %, |error| at
-    3 s < 0.1 degree.
+@pytest.mark.parametrize('kind, shipped', CASES,
+                         ids=[f'{k}-{"shipped" if r else "default"}' for k, r in CASES])
+def test_ten_degree_step_settles_without_overshoot(kind, axis, shipped):
+    """2 % settling < 1 s, overshoot < 10 %, |error| at 3 s < 0.1 degree.
 
     The residual error at 3 s is the slow tail of the angle-loop integral
     (charged during the rise, discharged through the zero ki / kp), not a
-    steady-state offset: there is no moment to hold at rest. The flight
-    gains' larger integral (ki 14, for the moments below) lengthens that
-    tail: 1.20 s to 2 % where the defaults take < 1 s.
+    steady-state offset: there is no moment to hold at rest. The shipped
+    gains come from tuning whole flights (the heading flight scores yaw
+    steps; roll and pitch steps are scored through the take-off): the FOPID
+    settles in 0.83 s (roll) and 0.39 s (yaw) with 7.1-7.5 % overshoot, the
+    PID in 0.14 s and 0.19 s with 0.5-1.3 %.
     """
-    m = step_response(kind, axis, recommended)
-    where = f'{kind} {AXES[axis]} ({"recommended" if recommended else "default"} gains)'
-    limit_s = 1.3 if recommended else 1.0
-    assert m['settling_s'] < limit_s, (
-        f'{where}: 2 % settling {m["settling_s"]:.3f} s >= {limit_s} s')
+    m = step_response(kind, axis, shipped)
+    where = f'{kind} {AXES[axis]} ({"shipped" if shipped else "default"} gains)'
+    assert m['settling_s'] < 1.0, f'{where}: 2 % settling {m["settling_s"]:.3f} s >= 1 s'
     assert m['overshoot_pct'] < 10.0, f'{where}: overshoot {m["overshoot_pct"]:.2f} % >= 10 %'
     assert abs(m['error_3s_deg']) < 0.1, (
         f'{where}: error 3 s after the step {m["error_3s_deg"]:.4f} deg, |.| >= 0.1 deg')
@@ -161,9 +155,10 @@ def test_ten_degree_step_settles_without_overshoot(kind, axis, recommended):
 
 @pytest.mark.parametrize('kind', ('fopid', 'fopid_gl'))
 def test_default_fo_gains_reject_moments_too_slowly(kind):
-    """Why config/fo_ib.yaml raises the roll/pitch angle gains over the defaults.
+    """Why the FOPID defaults are not flown: they hold a constant moment too slowly.
 
-    The FOPD rate loop has no integrator, so a constant moment is held by the
+    The FOPD rate loop has no integrator, so a constant moment (the
+    `realistic` vehicle's 2 mm centre-of-mass offset is one) is held by the
     FOPI angle integral alone: ki = 2 with lambda = 0.9 needs ~7 s to build
     the rate offset that 0.05 N m / kp_rate asks for; Grunwald-Letnikov with
     a 2.5 s memory never builds it (its short-memory integral is bounded).
@@ -173,32 +168,37 @@ def test_default_fo_gains_reject_moments_too_slowly(kind):
           f'{m["error_4s_deg"]:.3f} deg after 4 s')
     assert m['error_2s_deg'] > 0.2, (
         f'{kind}: the defaults now reject the moment ({m["error_2s_deg"]:.3f} deg at 2 s); '
-        'the flight gains in config/fo_ib.yaml may no longer be needed')
+        'the test\'s reason for not flying them is gone')
 
 
 @pytest.mark.parametrize('kind', ('fopid', 'fopid_gl'))
-def test_moment_rejected_with_recommended_gains(kind):
-    """Flight roll/pitch angle gains: back within 0.2 degree within 2 s.
+def test_moment_rejected_with_shipped_gains(kind):
+    """The shipped roll/pitch gains: back within 0.2 degree within 2 s (0.32 s measured).
 
-    The peak (0.40 deg) is set by the angle kp, the package default 14: the
-    kp 25 these gains once had (peak below 0.3 deg) limit-cycles under the
-    realistic latency and rotor lag.
+    The peak (0.22 deg) is set by the angle and rate kp (9.9 and 0.89).
     """
-    m = torque_rejection(kind, recommended=True)
+    m = torque_rejection(kind, shipped=True)
     assert m['within_0.2deg_after_s'] <= 2.0, (
-        f'{kind} recommended gains: back within 0.2 deg only after '
+        f'{kind} shipped gains: back within 0.2 deg only after '
         f'{m["within_0.2deg_after_s"]:.3g} s (error {m["error_2s_deg"]:.3f} deg at 2 s)')
     assert m['peak_deg'] < 0.45, f'{kind}: peak roll error {m["peak_deg"]:.3f} deg'
 
 
 def test_grunwald_letnikov_short_memory_cannot_hold_the_flight_integral():
-    """Why the flight method is Oustaloup: with the flight ki, the 2.5 s GL memory forgets
-    the integral it built, so a 10 deg step is still 0.2 deg off after 3 s where
-    Oustaloup's is within 0.05 deg (and a held moment creeps back, 0.16 deg at 4 s)."""
+    """Why the flight method is Oustaloup: the 2.5 s GL memory forgets the integral it built.
+
+    With the shipped gains a held moment creeps back under GL (roll error
+    0.093 deg at 2 s, 0.105 at 4 s) where Oustaloup's integral keeps
+    removing it (0.094, then 0.069); after a 10 deg step GL is 0.073 deg
+    off at 3 s, twice Oustaloup's 0.036.
+    """
     gl, oustaloup = step_response('fopid_gl', 0, True), step_response('fopid', 0, True)
-    assert abs(oustaloup['error_3s_deg']) < 0.05
-    assert abs(gl['error_3s_deg']) > 0.15 and gl['settling_s'] == math.inf
-    assert torque_rejection('fopid_gl', recommended=True)['error_4s_deg'] > 0.1
+    assert abs(oustaloup['error_3s_deg']) < 0.05 < abs(gl['error_3s_deg'])
+    assert abs(gl['error_3s_deg']) > 1.5 * abs(oustaloup['error_3s_deg'])
+    held_gl = torque_rejection('fopid_gl', shipped=True)
+    held = torque_rejection('fopid', shipped=True)
+    assert held_gl['error_4s_deg'] > held_gl['error_2s_deg']       # creeps back
+    assert held['error_4s_deg'] < 0.8 * held['error_2s_deg']       # keeps converging
 
 
 def test_moment_rejected_by_pid_rate_integral():

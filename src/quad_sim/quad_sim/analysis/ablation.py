@@ -4,8 +4,8 @@
 flies every combination of :data:`COMBINATIONS` on the offline engine and
 prints one markdown table per scenario and conditions, judged on the truth:
 
-* attitude: the FOPI/FOPD cascade (the ``fo_ib`` file's gains) or the
-  cascade PID (the packages' defaults, as ``config/pid.yaml`` flies them);
+* attitude: the FOPI/FOPD cascade (``config/fo_ib.yaml``'s gains) or the
+  cascade PID (``config/pid.yaml``'s);
 * position and mass: integral backstepping with the Lyapunov estimate
   (Eq. 34), with the Kalman filter, or with the nominal mass (m-hat held
   at the scenario's take-off mass: the Lyapunov law with a gamma of
