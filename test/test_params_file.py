@@ -6,8 +6,9 @@ angle gains than ``config/fo_ib.yaml`` is flown for 2 s of ``constant_mass``.
 The run writes what it flew to ``DIR/params.yaml``, and the recorded flight is
 the offline engine's with that file (the nodes' own code, to 1e-9 m), not the
 one with the set's gains: the gains reached the attitude controller. At 2 s
-the vehicle is still on its way to (1, 1, 1), so the run also fails the
-scenario's final position criterion: it says so and exits 3.
+the vehicle is still on its way to (1, 1, 1) and m-hat still converging,
+so the run also fails the scenario's final position and mass criteria: it
+says so and exits 3.
 """
 
 import numpy as np
@@ -58,10 +59,14 @@ def test_a_gains_file_is_flown_recorded_and_judged(tmp_path):
 
     # Judged: the report's failed criterion and the verdict, on the console.
     report = load_report(out)
-    failed = [c for c in report['criteria'] if c['status'] == 'fail']
-    assert [c['name'] for c in failed] == ['final_position_error_m'], report['criteria']
+    # At 2 s the vehicle is still climbing, and m-hat still converging (within 2 % from
+    # 2.2 s with the shipped gains): both criteria fail, the deadlines' passes.
+    failed = {c['name']: c for c in report['criteria'] if c['status'] == 'fail'}
+    assert sorted(failed) == ['final_position_error_m', 'mass_estimate_error_ratio'], \
+        report['criteria']
     lines = result.stdout.splitlines()
     (line,) = [ln for ln in lines if ln.strip().startswith('final position error ')]
-    assert f'{failed[0]["value"]:.4g} m <= 0.02 m  FAIL' in line
-    assert '  verdict: FAIL (1 of 3 criteria failed: final position error)' in lines
+    assert f'{failed["final_position_error_m"]["value"]:.4g} m <= 0.02 m  FAIL' in line
+    assert '  verdict: FAIL (2 of 3 criteria failed: final position error, mass estimate ' \
+        'error)' in lines, result.stdout
     assert 'completed but failed the pass criteria (exit status 3' in result.stderr

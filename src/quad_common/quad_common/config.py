@@ -67,12 +67,41 @@ def load_yaml_file(path: Path | str) -> Any:
         raise ConfigError(path, '', f'not valid YAML: {exc}') from exc
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a key given twice in one mapping.
+
+    PyYAML keeps the last of two equal keys silently: a gain added to a
+    parameter file that already lists it would fly one of the two values
+    without a word.
+    """
+
+
+def _unique_key_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            duplicate = key in seen
+            seen.add(key)
+        except TypeError:          # an unhashable key: construct_mapping refuses it
+            continue
+        if duplicate:
+            raise yaml.constructor.ConstructorError(
+                'while constructing a mapping', node.start_mark,
+                f'found the key {key!r} twice', key_node.start_mark)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
+                                 _unique_key_mapping)
+
+
 @functools.lru_cache(maxsize=64)
 def _parsed_yaml(text: str) -> Any:
     # Keyed by the text, so an edited file is parsed again. Why: building an
     # offline run reads the same parameter file once per node, and a tuner
     # or Monte Carlo batch builds hundreds of runs; parsing was 2/3 of that.
-    return yaml.safe_load(text)
+    return yaml.load(text, Loader=_UniqueKeyLoader)
 
 
 def _section(path: Path, data: Any, name: str) -> Mapping[str, Any]:
