@@ -250,7 +250,7 @@ def _duplicate_key(config):
     path = config / 'fo_ib.yaml'
     _set_gain(path, 'fopid.roll_angle.kp', '9.0')
     _edit(path, 'controller: fopid', 'controller: fopid\n    fopid.roll_angle.kp: 1.0')
-    return path, '', "found the key 'fopid.roll_angle.kp' twice"
+    return path, '', "found the key 'fopid.roll_angle.kp' twice (lines "
 
 
 def _unknown_parameter(config):

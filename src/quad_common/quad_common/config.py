@@ -63,6 +63,8 @@ def load_yaml_file(path: Path | str) -> Any:
         raise ConfigError(path, '', f'cannot read file ({exc.strerror})') from exc
     try:
         return copy.deepcopy(_parsed_yaml(text))
+    except _DuplicateKey as exc:
+        raise ConfigError(path, '', str(exc)) from exc
     except yaml.YAMLError as exc:
         raise ConfigError(path, '', f'not valid YAML: {exc}') from exc
 
@@ -76,19 +78,21 @@ class _UniqueKeyLoader(yaml.SafeLoader):
     """
 
 
+class _DuplicateKey(yaml.YAMLError):
+    """A mapping names a key twice; the message says which and on which lines."""
+
+
 def _unique_key_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
-    seen = set()
+    first_line: dict = {}
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=deep)
         try:
-            duplicate = key in seen
-            seen.add(key)
+            earlier = first_line.setdefault(key, key_node.start_mark.line + 1)
         except TypeError:          # an unhashable key: construct_mapping refuses it
             continue
-        if duplicate:
-            raise yaml.constructor.ConstructorError(
-                'while constructing a mapping', node.start_mark,
-                f'found the key {key!r} twice', key_node.start_mark)
+        if earlier != key_node.start_mark.line + 1:
+            raise _DuplicateKey(f'found the key {key!r} twice (lines {earlier} and '
+                                f'{key_node.start_mark.line + 1})')
     return loader.construct_mapping(node, deep=deep)
 
 

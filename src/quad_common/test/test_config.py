@@ -76,6 +76,20 @@ def test_malformed_yaml_and_missing_file(tmp_path):
         load_vehicle(tmp_path / 'absent.yaml')
 
 
+def test_a_key_given_twice_is_refused_with_both_lines(tmp_path):
+    # PyYAML keeps the last of two equal keys without a word; a gain added to a
+    # file that already lists it must not fly one of the two values silently.
+    path = tmp_path / 'params.yaml'
+    path.write_text('/quad/node:\n  ros__parameters:\n    kp: 1.0\n    ki: 2.0\n'
+                    '    kp: 3.0\n')
+    with pytest.raises(ConfigError) as err:
+        load_yaml_file(path)
+    assert str(err.value) == f"{path}: found the key 'kp' twice (lines 3 and 5)"
+    # The same key in two different mappings is no duplicate.
+    path.write_text('a: {kp: 1}\nb: {kp: 2}\n')
+    assert load_yaml_file(path) == {'a': {'kp': 1}, 'b': {'kp': 2}}
+
+
 def test_yaml_parse_cache_sees_edits_and_hands_out_copies(tmp_path):
     # load_yaml_file memoises parses by the file's text (hundreds of offline
     # runs read the same parameter file): an edit must be seen at once, and a
