@@ -221,13 +221,21 @@ def test_ideal_weight_adds_the_same_flights_flown_under_ideal(tmp_path, short_co
     assert perfect.ideal is None          # under ideal, ideal is not flown twice
 
 
-def _takeoff(flight: dict) -> None:
-    """The take-off alone, 10 s, settled from 5 s, under ideal conditions."""
-    _short(flight)
-    flight['conditions'] = 'ideal'
-    flight['settle_s'] = 5.0
-    flight['flights'] = [{'scenario': 'constant_mass', 'duration_s': 10.0,
-                          'term': 'takeoff_itae', 'weight': 1.0}]
+def _alone(scenario: str, duration_s: float, term: str, weight: float, settle_s: float):
+    """An edit flying one flight alone, under ideal conditions."""
+    def edit(flight: dict) -> None:
+        _short(flight)
+        flight['conditions'] = 'ideal'
+        flight['settle_s'] = settle_s
+        flight['flights'] = [{'scenario': scenario, 'duration_s': duration_s,
+                              'term': term, 'weight': weight}]
+    return edit
+
+
+#: The take-off alone, 10 s, settled from 5 s.
+_takeoff = _alone('constant_mass', 10.0, 'takeoff_itae', 1.0, 5.0)
+#: The heading flight alone.
+_heading = _alone('heading', 18.0, 'heading_itae', 10.0, 6.0)
 
 
 def test_the_requirements_are_priced_as_the_config_says(tmp_path, short_config):
@@ -263,15 +271,6 @@ def test_the_requirements_are_priced_as_the_config_says(tmp_path, short_config):
         + short.chatter_per_n * row['chatter_n']
         + short.torque_chatter_per_n_m * row['torque_chatter_n_m']
         + short.tilt_limit_per_s * row['tilt_limit_s'], rel=1e-12)
-
-
-def _heading(flight: dict) -> None:
-    """The heading flight alone, under ideal conditions."""
-    _short(flight)
-    flight['conditions'] = 'ideal'
-    flight['settle_s'] = 6.0
-    flight['flights'] = [{'scenario': 'heading', 'duration_s': 18.0,
-                          'term': 'heading_itae', 'weight': 10.0}]
 
 
 def test_a_heading_flight_scores_the_yaw_steps_of_the_flown_vehicle(tmp_path):
