@@ -319,6 +319,8 @@ class FlightObjective:
                                          overrides=overrides[i], conditions=conditions)
                               for i in range(n) for conditions in conditions_list]).run()
             t = batch.time_s
+            # Every vehicle's heading at once (the property converts the whole batch).
+            yaw = batch.yaw_rad if spec.term == 'heading_itae' else None
             after = t >= cfg.settle_s
             last_second = t >= t[-1] - 1.0
             outlasts_takeoff = np.count_nonzero(after) > 2
@@ -338,7 +340,7 @@ class FlightObjective:
                         drops_s = [t0 for t0, _, _ in detect_drops(t, batch.mass_kg[k])]
                     if spec.term == 'heading_itae':
                         value, heading_overshoots = heading_steps(
-                            t, batch.yaw_rad[k], batch.attitude_setpoint_rad[k, :, 2],
+                            t, yaw[k], batch.attitude_setpoint_rad[k, :, 2],
                             cfg.settle_s)
                         per['overshoot'][i].append(math.fsum(
                             max(0.0, pct - cfg.max_overshoot_pct)
