@@ -205,7 +205,12 @@ def clean_odometry(tmp_path_factory):
 
 
 def test_fuzzed_run_flies_exactly_like_a_clean_one(tmp_path, clean_odometry):
-    run = start_run_scenario(tmp_path, *SCENARIO_ARGS)
+    # --fuzzer: the start barrier counts the fuzzer besides every real peer. Without
+    # it, the fuzzer's match could satisfy a node's "my input has a publisher" (or
+    # the simulator's subscriber counts) before the real peer's, and tick 0's sample
+    # on that half-matched link was lost: odometry differed from tick 1 in 2 of 3
+    # fresh-clone runs.
+    run = start_run_scenario(tmp_path, *SCENARIO_ARGS, '--fuzzer')
     fuzzer = None
     try:
         assert wait_for_file_text(tmp_path / 'run.log', 'nodes on ROS domain', 120.0), \

@@ -16,6 +16,7 @@ setup(
         ('share/' + PACKAGE + '/config', glob('../../config/*.yaml')),
         ('share/' + PACKAGE + '/config/scenarios', glob('../../config/scenarios/*.yaml')),
         ('share/' + PACKAGE + '/config/conditions', glob('../../config/conditions/*.yaml')),
+        ('share/' + PACKAGE + '/config/campaigns', glob('../../config/campaigns/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -68,7 +68,7 @@ from quad_common.lockstep import (MAX_STREAM_LEAD_NS, Arrival, InputRule, TickGa
                                   duplicate_stamp, lead_refusal, out_of_order)
 from quad_common.params import declare
 from quad_common.qos import LATCHED_QOS, STREAM_QOS
-from quad_common.readiness import READY_TOPIC, LinkCheck, parse_subscriber_counts
+from quad_common.readiness import READY_TOPIC, LinkCheck, parse_link_counts
 from quad_common.summary import summary_line
 from quad_common.time_mode import MODES, ModeState, TimeModeCheck, refusal_line
 from quad_common import diagnostics
@@ -167,6 +167,8 @@ class TickedNode(Node):
         # Contract topics are relative names in /quad (docs/design.md section 3);
         # `--ros-args -r __ns:=/other` moves the whole node.
         kwargs.setdefault('namespace', NAMESPACE)
+        # Before Node's own set-up, which may subscribe (/clock under use_sim_time).
+        self._subscriptions_by_topic: dict[str, Any] = {}   # for start_barrier.publishers
         super().__init__(node_name, **kwargs)
         self.mode = declare(self, 'mode', 'lockstep',
                             'time mode: lockstep (simulator owns time) or realtime '
@@ -179,10 +181,15 @@ class TickedNode(Node):
             'lockstep: wall time to wait for the inputs of a tick before a missed '
             'deadline, s (0 = the schedule\'s)', 0.0, 600.0)
         declare_realtime_priority(self)
-        self.ready_subscribers = parse_subscriber_counts(declare(
+        self.ready_subscribers = parse_link_counts(declare(
             self, 'start_barrier.subscribers', [''],
             '<topic>=<count> for outputs that must match that many subscriptions '
             'before this node reports ready on ~/ready'), 'start_barrier.subscribers')
+        self.ready_publishers = parse_link_counts(declare(
+            self, 'start_barrier.publishers', [''],
+            '<topic>=<count> for subscribed topics that must match that many publishers '
+            'before this node reports ready (default: each lockstep input, one)'),
+            'start_barrier.publishers')
         self.vehicle = load_vehicle(f'{config_dir}/vehicle.yaml' if config_dir else None)
         self.schedule = load_schedule(f'{config_dir}/schedule.yaml' if config_dir else None)
         #: What this node's inputs must stay within (quad_common.limits).
@@ -446,12 +453,24 @@ class TickedNode(Node):
     def _check_deadlines(self) -> None:
         self._drain()
 
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        """rclpy's, also remembered by topic for the ``start_barrier.publishers`` check."""
+        subscription = super().create_subscription(msg_type, topic, callback, qos_profile,
+                                                   **kwargs)
+        self._subscriptions_by_topic[topic] = subscription
+        return subscription
+
     def _link_check(self) -> LinkCheck:
         check = LinkCheck()
-        for name in self._input_index:
-            if name in self._input_subscriptions:
-                topic, subscription = self._input_subscriptions[name]
-                check.expect_publisher(topic, subscription)
+        inputs = {self._input_subscriptions[name][0] for name in self._input_index
+                  if name in self._input_subscriptions}
+        for topic in sorted(inputs | set(self.ready_publishers)):
+            if topic not in self._subscriptions_by_topic:
+                raise ConfigError('parameters', 'start_barrier.publishers',
+                                  f'this node subscribes no {topic!r} (it has '
+                                  f'{sorted(self._subscriptions_by_topic)})')
+            check.expect_publishers(topic, self._subscriptions_by_topic[topic],
+                                    self.ready_publishers.get(topic, 1))
         for topic, count in self.ready_subscribers.items():
             if topic not in self._outputs:
                 raise ConfigError('parameters', 'start_barrier.subscribers',

@@ -31,8 +31,11 @@ def ready_topic_of(node_name: str) -> str:
     return f'{node_name}/ready'
 
 
-def parse_subscriber_counts(entries: Sequence[str], parameter: str) -> dict[str, int]:
+def parse_link_counts(entries: Sequence[str], parameter: str) -> dict[str, int]:
     """``['attitude_setpoint=2', ...]`` -> ``{'attitude_setpoint': 2, ...}``.
+
+    The form of the ``start_barrier.subscribers`` and ``start_barrier.publishers``
+    parameters: how many matched endpoints a topic needs at this end.
 
     Empty entries are ignored (a ROS string-array parameter cannot be empty).
     Raises ConfigError naming the parameter and the entry.
@@ -48,7 +51,7 @@ def parse_subscriber_counts(entries: Sequence[str], parameter: str) -> dict[str,
             value = -1
         if not sep or not topic or value < 0:
             raise ConfigError('parameters', parameter,
-                              f'entry {entry!r} is not <topic>=<subscriber count>')
+                              f'entry {entry!r} is not <topic>=<count>')
         counts[topic] = value
     return counts
 
@@ -57,12 +60,12 @@ class LinkCheck:
     """The local ends of a node's lockstep links, and what is still unmatched."""
 
     def __init__(self):
-        self._inputs: list[tuple[str, object]] = []
+        self._inputs: list[tuple[str, object, int]] = []
         self._outputs: list[tuple[str, object, int]] = []
 
-    def expect_publisher(self, topic: str, subscription) -> None:
-        """``subscription`` must have matched at least one publisher."""
-        self._inputs.append((topic, subscription))
+    def expect_publishers(self, topic: str, subscription, count: int = 1) -> None:
+        """``subscription`` must have matched at least ``count`` publishers."""
+        self._inputs.append((topic, subscription, count))
 
     def expect_subscribers(self, topic: str, publisher, count: int) -> None:
         """``publisher`` must have matched at least ``count`` subscriptions."""
@@ -70,9 +73,11 @@ class LinkCheck:
 
     def missing(self) -> Optional[str]:
         """None when every link is matched at this end, else the first that is not."""
-        for topic, subscription in self._inputs:
-            if subscription.get_publisher_count() < 1:
-                return f'a publisher of {topic}'
+        for topic, subscription, count in self._inputs:
+            matched = subscription.get_publisher_count()
+            if matched < count:
+                return (f'a publisher of {topic}' if count == 1 else
+                        f'{count} publishers of {topic} ({matched} matched)')
         for topic, publisher, count in self._outputs:
             matched = publisher.get_subscription_count()
             if matched < count:

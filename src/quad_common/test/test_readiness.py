@@ -3,7 +3,7 @@
 import pytest
 
 from quad_common.config import ConfigError
-from quad_common.readiness import LinkCheck, parse_subscriber_counts, ready_topic_of
+from quad_common.readiness import LinkCheck, parse_link_counts, ready_topic_of
 
 
 class Endpoint:
@@ -19,23 +19,34 @@ class Endpoint:
         return self.matched
 
 
-def test_parse_subscriber_counts():
-    assert parse_subscriber_counts(['attitude_setpoint=2', '', 'a/b=0'], 'p') == {
+def test_parse_link_counts():
+    assert parse_link_counts(['attitude_setpoint=2', '', 'a/b=0'], 'p') == {
         'attitude_setpoint': 2, 'a/b': 0}
     for bad in ('attitude_setpoint', '=2', 'x=-1', 'x=two'):
         with pytest.raises(ConfigError, match=f'p.*{bad}'):
-            parse_subscriber_counts([bad], 'p')
+            parse_link_counts([bad], 'p')
 
 
 def test_link_check_reports_the_first_unmatched_end():
     check = LinkCheck()
     odom, wrench = Endpoint(0), Endpoint(1)
-    check.expect_publisher('odom', odom)
+    check.expect_publishers('odom', odom)
     check.expect_subscribers('wrench_cmd', wrench, 2)
     assert check.missing() == 'a publisher of odom'
     odom.matched = 1
     assert check.missing() == '2 subscriptions of wrench_cmd (1 matched)'
     wrench.matched = 3
+    assert check.missing() is None
+
+
+def test_link_check_counts_expected_publishers():
+    """A second, foreign publisher must not stand in for the real one (test_fuzz.py):
+    where the run expects two, one matched is not enough."""
+    check = LinkCheck()
+    drop = Endpoint(1)
+    check.expect_publishers('payload_drop', drop, 2)
+    assert check.missing() == '2 publishers of payload_drop (1 matched)'
+    drop.matched = 2
     assert check.missing() is None
 
 

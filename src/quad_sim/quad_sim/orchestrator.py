@@ -104,6 +104,7 @@ from quad_common.isolation import DomainLease, NodeProcess, OwnContext, start_no
 from quad_common.node_base import SUMMARY_MARKER
 from quad_common.summary import summary_line
 
+from quad_sim import fuzz
 from quad_sim.analysis.ablation import COMBINATIONS, overrides_of
 from quad_sim.conditions import DEFAULT_CONDITIONS, load_conditions
 from quad_sim.engine.offline import build_controller_set, params_file
@@ -316,14 +317,15 @@ MAX_RESTARTS = 3
 SILENCE_TIMEOUT_S = 10.0
 
 
-def wiring(controller_set: str, estimator: str,
-           watched: bool = True) -> dict[str, dict[str, int]]:
+def wiring(controller_set: str, estimator: str, watched: bool = True,
+           fuzzer: bool = False) -> dict[str, dict[str, int]]:
     """The lockstep nodes of a run, each with its outputs and their subscriber counts.
 
     A count includes the recorder and, with ``watched``, the orchestrator's
-    subscription of the node's heartbeat (:data:`HEARTBEATS`). Each node
-    waits for its outputs to match these counts before it reports ready
-    (:mod:`quad_common.readiness`).
+    subscription of the node's heartbeat (:data:`HEARTBEATS`); with
+    ``fuzzer``, the fuzzer's subscription of each stream topic
+    (:data:`quad_sim.fuzz.STREAM_TOPICS`). Each node waits for its outputs
+    to match these counts before it reports ready (:mod:`quad_common.readiness`).
     """
     recorder = 1
     fo_ib = controller_set == 'fo_ib'
@@ -342,7 +344,21 @@ def wiring(controller_set: str, estimator: str,
     if watched:
         for name, outputs in nodes.items():
             outputs[HEARTBEATS[name]] += 1
+    if fuzzer:
+        for outputs in nodes.values():
+            for topic in outputs.keys() & set(fuzz.STREAM_TOPICS):
+                outputs[topic] += 1
     return nodes
+
+
+def fuzzer_publishers(node: str, fuzzer: bool) -> dict:
+    """``start_barrier.publishers`` of ``node``: with the fuzzer, two on each topic
+    it fuzzes for that node (the real producer and the fuzzer), so that the fuzzer's
+    match cannot stand in for the real one, nor its first messages be lost."""
+    if not fuzzer:
+        return {}
+    return {'start_barrier.publishers': [f'{topic}=2' for topic, nodes in
+                                         fuzz.INPUT_TOPICS.items() if node in nodes]}
 
 
 def conditions_argument(name_or_path: str) -> str:
@@ -361,8 +377,14 @@ def _ready_params(outputs: dict[str, int]) -> dict:
 def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: float,
              bag_dir: Path, estimator: str, watched: bool = True,
              rt_priority: int = 0, params_path: Optional[Path] = None,
-             conditions: str = DEFAULT_CONDITIONS) -> list[NodePlan]:
+             conditions: str = DEFAULT_CONDITIONS, fuzzer: bool = False) -> list[NodePlan]:
     """The processes of one run, in start order (recorder first).
+
+    ``fuzzer``: the start barrier also waits for the links of a fuzzer on
+    the run's domain (test/test_fuzz.py: it publishes on every topic of
+    :data:`quad_sim.fuzz.INPUT_TOPICS` and subscribes ``/clock`` and every
+    stream topic), counted besides the real peers (:func:`wiring`,
+    :func:`fuzzer_publishers`). The flight is the same.
 
     ``conditions``: the simulator's flight conditions, a shipped name or a
     file (given to it as :func:`conditions_argument`); the bag's metadata
@@ -384,10 +406,10 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
     # Put after **common: only the nodes with a control period get it.
     fast = {'realtime.priority': rt_priority} if rt_priority else {}
     slow = {'realtime.priority': max(1, rt_priority - 1)} if rt_priority else {}
-    wires = wiring(controller_set, estimator, watched)
+    wires = wiring(controller_set, estimator, watched, fuzzer)
     ticked = sorted(wires)
     peers = [*ticked, 'scenario_player', 'bag_recorder']
-    odom_subscribers = len(ticked) + 1   # with the recorder
+    odom_subscribers = len(ticked) + 1 + fuzzer   # with the recorder (and the fuzzer)
     links = [topic for node in ticked for topic, count in wires[node].items() if count > 1]
     plans = [NodePlan('bag_recorder', 'quad_sim', 'bag_record',
                       params={'use_sim_time': mode == 'lockstep', 'mode': mode},
@@ -401,9 +423,10 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
         'start_barrier.odom_subscribers': odom_subscribers,
         'start_barrier.topics': links,
         'start_barrier.ready_nodes': ticked,
-        # The recorder, and on /clock the orchestrator's watcher besides.
-        'start_barrier.subscribers': [f'{topic}={2 if topic == topics.CLOCK else 1}'
+        # The recorder, and on /clock the orchestrator's watcher (and the fuzzer) besides.
+        'start_barrier.subscribers': [f'{topic}={2 + fuzzer if topic == topics.CLOCK else 1}'
                                       for topic in SIM_RECORDED],
+        **fuzzer_publishers('quad_sim', fuzzer),
         'start_barrier.scenario_player': True,
         # Realtime too: the vehicle's clock starts when every node is up.
         'start_barrier.realtime': mode == 'realtime', **fast}))
@@ -411,9 +434,11 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
     if controller_set == 'fo_ib':
         plans.append(NodePlan('mass_estimator', 'mass_estimator', 'mass_estimator_node',
                               params={**common, 'method': estimator,
-                                      **_ready_params(wires['mass_estimator']), **slow},
+                                      **_ready_params(wires['mass_estimator']),
+                                      **fuzzer_publishers('mass_estimator', fuzzer), **slow},
                               args=set_file))
-    position_params = {**common, **_ready_params(wires['position_controller']), **slow}
+    position_params = {**common, **_ready_params(wires['position_controller']),
+                       **fuzzer_publishers('position_controller', fuzzer), **slow}
     if controller_set == 'pid':
         # The PID baseline flies with the mass it was told at take-off.
         position_params['nominal_mass_kg'] = scenario.initial_mass_kg
@@ -422,6 +447,7 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
     plans.append(NodePlan('attitude_controller', 'fo_attitude_controller',
                           'attitude_controller_node',
                           params={**common, **_ready_params(wires['attitude_controller']),
+                                  **fuzzer_publishers('attitude_controller', fuzzer),
                                   # Failsafe hover thrust until (pid: without) an m_hat.
                                   'nominal_mass_kg': scenario.initial_mass_kg, **fast},
                           args=set_file))
@@ -788,8 +814,10 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
         estimator: str = 'lyapunov', stream=sys.stdout,
         supervision: Supervision = Supervision(), rt_priority: int = 0,
         parameters: Optional[ControllerParameters] = None, live: bool = False,
-        conditions: str = DEFAULT_CONDITIONS) -> dict:
+        conditions: str = DEFAULT_CONDITIONS, fuzzer: bool = False) -> dict:
     """Run one scenario with one controller set; return the node summaries.
+
+    ``fuzzer``: wait for test_fuzz.py's fuzzer at the start barrier (:func:`plan_run`).
 
     ``conditions``: the flight conditions the simulator flies, a shipped name
     or a conditions file (:mod:`quad_sim.conditions`).
@@ -824,7 +852,7 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
     flight_conditions = load_conditions(conditions)
     plans = {plan.name: plan for plan in plan_run(scenario, controller_set, mode, duration_s,
                                                   bag_dir, estimator, watched, rt_priority,
-                                                  params_path, conditions)}
+                                                  params_path, conditions, fuzzer)}
     every_ticks = {'quad_sim': 1, 'attitude_controller': schedule.attitude_every_ticks,
                    'position_controller': schedule.position_every_ticks,
                    'mass_estimator': schedule.estimator_every_ticks}
@@ -1250,7 +1278,7 @@ def run(args: argparse.Namespace, stream=sys.stdout) -> int:
         summary = fly(scenario, controller_set, args.mode, duration_s, out_dir,
                       args.estimator, stream, supervision, args.rt_priority,
                       parameters[controller_set], live=getattr(args, 'live', False),
-                      conditions=conditions)
+                      conditions=conditions, fuzzer=getattr(args, 'fuzzer', False))
         reports[controller_set] = conclude(scenario, summary, out_dir, args.no_report, stream,
                                            conditions)
     if args.compare and not args.no_report:
@@ -1312,7 +1340,16 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument('--silence-timeout', type=float, default=SILENCE_TIMEOUT_S,
                         metavar='S', help='wall seconds without output after which a node '
                         f'counts as dead (default {SILENCE_TIMEOUT_S:g}; 0 = no check)')
+    parser.add_argument('--fuzzer', action='store_true',
+                        help='a fuzzer joins the run (test/test_fuzz.py; make fuzz): the start '
+                        'barrier also waits for its links, so that it cannot stand in for a '
+                        'real peer (lockstep, one fo_ib run with the lyapunov estimator)')
     args = parser.parse_args(argv)
+    if args.fuzzer and (args.compare or args.live or args.mode == 'realtime'
+                        or args.estimator != 'lyapunov'
+                        or (args.controller or 'fo_ib') != 'fo_ib'):
+        parser.error('--fuzzer: the fuzzer\'s topic table (quad_sim.fuzz.INPUT_TOPICS) is '
+                     'the wiring of one lockstep fo_ib run with the lyapunov estimator')
     if args.live:
         if args.mode == 'lockstep':
             parser.error('--live flies in realtime (commands come from a terminal, on the wall '

@@ -109,7 +109,7 @@ from quad_common.node_base import (MODES, STEADY_CLOCK, PublisherWatch, Throttle
 from quad_common.param_spec import ParamSpec, field_specs
 from quad_common.params import declare, declare_specs, reject_unknown_overrides
 from quad_common.qos import CLOCK_QOS, EVENT_QOS, LATCHED_QOS, STREAM_QOS
-from quad_common.readiness import LinkCheck, parse_subscriber_counts, ready_topic_of
+from quad_common.readiness import LinkCheck, parse_link_counts, ready_topic_of
 from quad_common.rotations import rotate_world_to_body
 
 from quad_sim.conditions import DEFAULT_CONDITIONS, load_conditions
@@ -135,8 +135,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'publisher and a subscriber in the graph before tick 0'),
     ParamSpec('start_barrier.odom_subscribers', 1,
               'matched /quad/odom subscriptions needed before tick 0', 0, 100),
-    ParamSpec('start_barrier.wrench_publishers', 1,
-              'matched /quad/wrench_cmd publishers needed before tick 0', 0, 100),
+    ParamSpec('start_barrier.publishers', ['wrench_cmd=1'],
+              '<topic>=<count> for inputs (wrench_cmd and the event topics) that must '
+              'match that many publishers before tick 0'),
     ParamSpec('start_barrier.scenario_player', False,
               'wait for the scenario player\'s events (its published_events count) '
               'before tick 0'),
@@ -192,11 +193,12 @@ class QuadSimNode(Node):
         self.barrier_nodes = list(values['start_barrier.nodes'])
         self.barrier_topics = list(values['start_barrier.topics'])
         self.barrier_odom_subscribers = values['start_barrier.odom_subscribers']
-        self.barrier_wrench_publishers = values['start_barrier.wrench_publishers']
+        self.barrier_publishers = parse_link_counts(values['start_barrier.publishers'],
+                                                    'start_barrier.publishers')
         self.barrier_player = values['start_barrier.scenario_player']
         self.barrier_ready_nodes = list(values['start_barrier.ready_nodes'])
-        self.barrier_subscribers = parse_subscriber_counts(values['start_barrier.subscribers'],
-                                                           'start_barrier.subscribers')
+        self.barrier_subscribers = parse_link_counts(values['start_barrier.subscribers'],
+                                                     'start_barrier.subscribers')
         self.barrier_settle_s = values['start_barrier.settle_s']
         self.barrier_timeout_s = values['start_barrier.timeout_s']
         self.barrier_in_realtime = values['start_barrier.realtime']
@@ -273,10 +275,18 @@ class QuadSimNode(Node):
                 raise ConfigError('parameters', 'start_barrier.subscribers',
                                   f'{topic!r} is not one of {sorted(outputs)}')
             self.links.expect_subscribers(topic, outputs[topic], count)
-        self.create_subscription(InertiaStamped, topics.PAYLOAD_DROP, self._on_drop, EVENT_QOS)
-        self.create_subscription(JointTrajectory, topics.PAYLOAD_FLOW, self._on_flow, EVENT_QOS)
-        self.create_subscription(WrenchStamped, topics.DISTURBANCE_FORCE, self._on_disturbance,
-                                 EVENT_QOS)
+        inputs = {topics.WRENCH_CMD: self.sub_wrench,
+                  topics.PAYLOAD_DROP: self.create_subscription(
+                      InertiaStamped, topics.PAYLOAD_DROP, self._on_drop, EVENT_QOS),
+                  topics.PAYLOAD_FLOW: self.create_subscription(
+                      JointTrajectory, topics.PAYLOAD_FLOW, self._on_flow, EVENT_QOS),
+                  topics.DISTURBANCE_FORCE: self.create_subscription(
+                      WrenchStamped, topics.DISTURBANCE_FORCE, self._on_disturbance, EVENT_QOS)}
+        for topic, count in self.barrier_publishers.items():
+            if topic not in inputs:
+                raise ConfigError('parameters', 'start_barrier.publishers',
+                                  f'{topic!r} is not one of {sorted(inputs)}')
+            self.links.expect_publishers(topic, inputs[topic], count)
         waits = self.mode == 'lockstep' or self.barrier_in_realtime
         if not waits:
             self.start_realtime_clock()
@@ -514,9 +524,6 @@ class QuadSimNode(Node):
                                     self.events_received < self.events_expected):
             return (f'the scenario player\'s events ({self.events_received} of '
                     f'{"?" if self.events_expected is None else self.events_expected})')
-        if self.sub_wrench.get_publisher_count() < self.barrier_wrench_publishers:
-            return (f'{self.sub_wrench.get_publisher_count()} of '
-                    f'{self.barrier_wrench_publishers} /quad/wrench_cmd publishers')
         not_ready = [n for n, ready in self.ready_flags.items() if not ready]
         if not_ready:
             return f'the ready flag of {not_ready} (their own links matched)'
