@@ -154,6 +154,14 @@ def summary_rows(r: dict) -> list[tuple]:
                      f'contract rate {_f(rec[0]["offered_per_s"])}',
                      f'{best["recorded_per_s"] / rec[0]["offered_per_s"]:.1f}x',
                      'published = recorded'))
+    c = r.get('campaign', {}).get('figures')
+    if c:
+        rows.append((f'run_campaign {c["spec"]}: flights/s, 2 local Dask workers vs 1',
+                     f'{c["flights_per_s_2"]:.1f}', f'1 worker {c["flights_per_s_1"]:.1f}',
+                     f'{c["speedup"]:.2f}x', ''))
+        rows.append((f'run_campaign {c["spec"]}: the shipped {c["shipped_flights"]} flights '
+                     '(s, 2 workers)', _f(c['shipped_measured_s']),
+                     f'projected {c["shipped_projected_s"]:.0f}', '', ''))
     return rows
 
 
@@ -266,7 +274,7 @@ def write_doc(results: dict, facts: dict, started: datetime.datetime, total_s: f
     out += ['', tuning_full_sentence(), '']
     out += ['## Details', '']
     for key in ('engine', 'controllers', 'attitude', 'lockstep', 'realtime', 'recorder',
-                'tuning', 'versus'):
+                'tuning', 'campaign', 'versus'):
         if key not in results:      # a saved run from before the benchmark existed
             continue
         r = results[key]
@@ -319,6 +327,8 @@ def main(argv=None) -> int:
             '8', '16'], j / 'recorder.json')
         results['tuning'] = run('Tuning objective', [
             'bench/bench_tuning.py', '--skip-full'], None)
+        results['campaign'] = run('Monte Carlo campaign on local Dask workers', [
+            'bench/bench_campaign.py', '--worlds', '16' if q else '48'], j / 'campaign.json')
         results['versus'] = run('This tree against the last commit with Python cores', [
             'bench/bench_versus.py', '--repeats', '1' if q else '2'], j / 'versus.json')
     total_s = time.monotonic() - t0

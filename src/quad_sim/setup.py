@@ -29,6 +29,7 @@ setup(
             'bag_replay = quad_sim.nodes.replay:main',
             'tune_gains = quad_sim.tuning.cli:main',
             'quad_cmd = quad_sim.command:main',
+            'run_campaign = quad_sim.campaign.cli:main',
         ],
     },
 )

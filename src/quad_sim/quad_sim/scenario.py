@@ -129,7 +129,7 @@ class Scenario:
         return self._initial_mass_kg  # type: ignore[attr-defined]
 
 
-class _Reader:
+class MappingReader:
     """Typed access to a YAML mapping with errors naming file and key path."""
 
     def __init__(self, source: str, data: Any, path: str):
@@ -196,14 +196,15 @@ class _Reader:
             raise ConfigError(self.source, self.key(name), f'must be a list, got {value!r}')
         return [(f'{self.key(name)}[{i}]', v) for i, v in enumerate(value)]
 
-    def child(self, name: str) -> '_Reader':
-        return _Reader(self.source, self.raw(name), self.key(name))
+    def child(self, name: str) -> 'MappingReader':
+        return MappingReader(self.source, self.raw(name), self.key(name))
 
-    def items(self, name: str) -> list['_Reader']:
+    def items(self, name: str) -> list['MappingReader']:
         value = self.raw(name)
         if not isinstance(value, list):
             raise ConfigError(self.source, self.key(name), f'must be a list, got {value!r}')
-        return [_Reader(self.source, v, f'{self.key(name)}[{i}]') for i, v in enumerate(value)]
+        return [MappingReader(self.source, v, f'{self.key(name)}[{i}]')
+                for i, v in enumerate(value)]
 
 
 # -- generators ------------------------------------------------------------
@@ -286,7 +287,7 @@ def load_scenario(name: str, vehicle: VehicleParams) -> Scenario:
                           f'{", ".join(available_scenarios())})')
     data = load_yaml_file(path)
     source = str(path)
-    top = _Reader(source, data, '')
+    top = MappingReader(source, data, '')
     top.check_keys({'scenario'})
     r = top.child('scenario')
     r.check_keys(SCENARIO_KEYS)
@@ -330,7 +331,7 @@ def load_scenario(name: str, vehicle: VehicleParams) -> Scenario:
     return scenario
 
 
-def _path(p: _Reader) -> TrajectorySetpoint:
+def _path(p: MappingReader) -> TrajectorySetpoint:
     kind = p.raw('type')
     if kind == 'rectangle':
         p.check_keys({'type', 't_s', 'corners_m', 'leg_s', 'sample_s'})
@@ -357,7 +358,7 @@ def _path(p: _Reader) -> TrajectorySetpoint:
     return TrajectorySetpoint(p.number('t_s', 0.0, minimum=0.0), points)
 
 
-def _point(item: _Reader) -> TrajectoryPoint:
+def _point(item: MappingReader) -> TrajectoryPoint:
     """One explicit trajectory point; velocity and acceleration default to zero."""
     item.check_keys({'t_s', 'position_m', 'yaw_rad', 'velocity_m_s', 'acceleration_m_s2'})
     zero = (0.0, 0.0, 0.0)
@@ -378,7 +379,7 @@ def load_path(path: Path) -> TrajectorySetpoint:
     source = str(path)
     if not Path(path).is_file():
         raise ConfigError(source, '', 'no such file')
-    top = _Reader(source, load_yaml_file(Path(path)), '')
+    top = MappingReader(source, load_yaml_file(Path(path)), '')
     top.check_keys({'path'})
     return _path(top.child('path'))
 
@@ -395,7 +396,7 @@ def _numbers(source: str, key: str, value: Any, length: int,
     return tuple(float(v) for v in value)
 
 
-def _drops(r: _Reader, payload_kg: float) -> list[DropEvent]:
+def _drops(r: MappingReader, payload_kg: float) -> list[DropEvent]:
     if not r.has('airdrops'):
         return []
     value = r.raw('airdrops')
@@ -415,7 +416,7 @@ def _drops(r: _Reader, payload_kg: float) -> list[DropEvent]:
     return [DropEvent(first + i * every, mass) for i in range(count)]
 
 
-def _flows(r: _Reader) -> list[FlowEvent]:
+def _flows(r: MappingReader) -> list[FlowEvent]:
     if not r.has('flow'):
         return []
     f = r.child('flow')
@@ -433,7 +434,7 @@ def _flows(r: _Reader) -> list[FlowEvent]:
     return [FlowEvent(f.number('t_s', minimum=0.0), points)]
 
 
-def _forces(r: _Reader, seed: int) -> list[ForceEvent]:
+def _forces(r: MappingReader, seed: int) -> list[ForceEvent]:
     if not r.has('disturbances'):
         return []
     value = r.raw('disturbances')
@@ -466,7 +467,7 @@ def _forces(r: _Reader, seed: int) -> list[ForceEvent]:
     return events
 
 
-def _check_payload(source: str, r: _Reader, payload_kg: float, drops) -> None:
+def _check_payload(source: str, r: MappingReader, payload_kg: float, drops) -> None:
     total = sum(d.mass_kg for d in drops)
     if total > payload_kg + 1e-9:
         raise ConfigError(source, r.key('airdrops'),
