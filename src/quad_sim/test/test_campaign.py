@@ -51,7 +51,64 @@ def short(tmp_path):
 def test_the_shipped_campaigns_load():
     for path in sorted((config_dir() / 'campaigns').glob('*.yaml')):
         spec = load_campaign(path.stem, VEHICLE)
-        assert spec.flights >= 500 and set(spec.controllers) == {'fo_ib', 'pid'}, path
+        assert spec.flights >= 500 and {'fo_ib', 'pid'} <= set(spec.controllers), path
+
+
+def test_worlds_of_gives_the_same_worlds(tmp_path):
+    text = """campaign:
+  worlds_of: airdrop_robustness
+  controllers: [fo_ib, pid_ib]
+  flights: 20
+"""
+    spec = load_campaign(write_spec(tmp_path, text), VEHICLE)
+    theirs = load_campaign('airdrop_robustness', VEHICLE)
+    assert (spec.scenario, spec.conditions, spec.seed, spec.sample) == (
+        theirs.scenario, theirs.conditions, theirs.seed, theirs.sample)
+    assert all(sample_values(spec, i) == sample_values(theirs, i) for i in range(20))
+    with pytest.raises(ConfigError) as error:
+        load_campaign(write_spec(tmp_path, text + '  seed: 3\n'), VEHICLE)
+    assert error.value.key == 'campaign.seed' and 'comes from worlds_of' in error.value.problem
+    with pytest.raises(ConfigError) as error:
+        load_campaign(write_spec(tmp_path, text.replace('airdrop_robustness', 'nowhere')),
+                      VEHICLE)
+    assert error.value.key == 'campaign.worlds_of' and 'no such campaign' in str(error.value)
+
+
+def _pid_file(tmp_path: Path, kp_z: float) -> Path:
+    """config/pid.yaml with another position kp_z."""
+    import yaml
+    data = yaml.safe_load((config_dir() / 'pid.yaml').read_text())
+    data['/quad/position_controller']['ros__parameters']['pid.kp_z'] = kp_z
+    path = tmp_path / f'pid_{kp_z:g}.yaml'
+    path.write_text(yaml.safe_dump(data), encoding='utf-8')
+    return path
+
+
+def test_a_sets_own_gains_fly_and_a_bad_file_is_refused(short, tmp_path):
+    from quad_common.param_spec import load_node_parameters
+    shipped = load_node_parameters(config_dir() / 'pid.yaml', '/quad/position_controller')
+    same, other = _pid_file(tmp_path, shipped['pid.kp_z']), _pid_file(tmp_path, 3.0)
+
+    def with_gains(path) -> str:
+        return SHORT.replace('  sample:', f'  gains: {{pid: {path}}}\n  sample:')
+    scenario, conditions = load_scenario(short.scenario, VEHICLE), load_conditions('ideal')
+
+    def pid_row(spec):
+        return next(r for r in fly_chunk(spec, scenario, conditions, [0])
+                    if r['controller'] == 'pid')
+    base = pid_row(short)
+    assert pid_row(load_campaign(write_spec(tmp_path, with_gains(same)), VEHICLE)) == base
+    changed = pid_row(load_campaign(write_spec(tmp_path, with_gains(other)), VEHICLE))
+    assert changed['settling_z_s'] != base['settling_z_s']
+    for path, words in ((_pid_file(tmp_path, -1.0), 'pid.kp_z'),
+                        (tmp_path / 'missing.yaml', 'no such parameter file')):
+        with pytest.raises(ConfigError) as error:
+            load_campaign(write_spec(tmp_path, with_gains(path)), VEHICLE)
+        assert error.value.key == 'campaign.gains.pid' and words in str(error.value)
+    with pytest.raises(ConfigError) as error:
+        load_campaign(write_spec(tmp_path, with_gains(same).replace('{pid:', '{fo_pid:')),
+                      VEHICLE)
+    assert error.value.key == 'campaign.gains.fo_pid' and 'not one of' in error.value.problem
 
 
 @pytest.mark.parametrize('edit, key, words', [

@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Optional
 
 from quad_common.config import ConfigError, config_dir, load_vehicle
+from quad_common.interrupts import DeferredInterrupt
 
 from quad_sim.campaign.spec import CampaignSpec, load_campaign, spec_summary
 
@@ -150,13 +151,16 @@ def fly_campaign(spec: CampaignSpec, out: Path, args, timings: dict) -> int:
               f'({sum(len(chunks[j]) for j in missing)} worlds x {len(spec.controllers)} '
               f'sets) on {workers} worker(s) of {client.scheduler.address}', file=sys.stderr)
     futures = {}
+    # Ctrl-C is recorded and acted on between results: raised inside the client's
+    # waits it can be swallowed there, and the campaign flew on to its end.
+    interrupt = DeferredInterrupt().arm()
     try:
         for j in missing:
             future = client.submit(fly_task, spec, scenario, conditions, chunks[j],
                                    key=f'campaign-{spec.name}-{spec.seed}-{j}', pure=False,
                                    retries=2)
             futures[future] = j
-        for future in as_completed(list(futures)):
+        for future in _results(as_completed(list(futures)), interrupt):
             j = futures[future]
             if future.status != 'finished':
                 print(f'\nrun_campaign: chunk {j} failed: {future.exception()}',
@@ -180,6 +184,7 @@ def fly_campaign(spec: CampaignSpec, out: Path, args, timings: dict) -> int:
               file=sys.stderr)
         return 130
     finally:
+        interrupt.disarm()
         for future in futures:
             future.cancel()
         client.close()
@@ -187,6 +192,17 @@ def fly_campaign(spec: CampaignSpec, out: Path, args, timings: dict) -> int:
             cluster.close()
     progress.close()
     return 0
+
+
+def _results(completed, interrupt: DeferredInterrupt):
+    """The futures of ``completed`` (a distributed ``as_completed``) as they finish;
+    KeyboardInterrupt between them once a signal was recorded."""
+    while not completed.is_empty():
+        interrupt.check()
+        batch = completed.next_batch(block=False)
+        if not batch:
+            time.sleep(0.02)
+        yield from batch
 
 
 def _options(spec: CampaignSpec) -> dict:

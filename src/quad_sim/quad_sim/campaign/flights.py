@@ -44,7 +44,11 @@ is the spec's; the windows are :mod:`quad_sim.analysis.metrics`'):
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import tempfile
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -77,7 +81,8 @@ def fly_chunk(spec: CampaignSpec, scenario: Scenario, conditions: Conditions,
 
     ``scenario`` and ``conditions``: the spec's, loaded once by the caller
     (the client ships them, so a worker does not need the same files for
-    them). The controller sets' gains are the worker's ``config/<set>.yaml``
+    them). A set's gains are the spec's file for it (its text is in the
+    spec), else the worker's ``config/<set>.yaml``
     (:func:`quad_sim.engine.offline.params_file`).
     """
     vehicle, schedule = load_vehicle(), load_schedule()
@@ -85,10 +90,15 @@ def fly_chunk(spec: CampaignSpec, scenario: Scenario, conditions: Conditions,
     rows = []
     for name in spec.controllers:
         combination = BY_NAME[name]
+        text = spec.gains_text(name)
+        # A set's own gains file: the whole combination, as the ablation flies it.
+        params_path = None if text is None else _gains_file(text)
         batch = BatchRun([OfflineRun(
             world.scenario, combination.base_set, duration_s=spec.duration_s,
             estimator=combination.estimator, vehicle=vehicle, schedule=schedule,
-            overrides=overrides_of(combination, world.scenario.initial_mass_kg),
+            params_path=params_path,
+            overrides=overrides_of(combination, world.scenario.initial_mass_kg,
+                                   attitude_gains=text is None),
             conditions=world.conditions) for world in worlds]).run()
         has_estimator = combination.base_set == 'fo_ib' and not combination.nominal_mass
         for k, world in enumerate(worlds):
@@ -99,6 +109,17 @@ def fly_chunk(spec: CampaignSpec, scenario: Scenario, conditions: Conditions,
                                           world.conditions.true_vehicle(vehicle),
                                           has_estimator)})
     return rows
+
+
+def _gains_file(text: str) -> Path:
+    """A parameter file holding ``text`` in this process's temporary directory (once)."""
+    path = Path(tempfile.gettempdir()) / \
+        f'quad_campaign_gains_{hashlib.sha256(text.encode()).hexdigest()[:16]}.yaml'
+    if not path.exists() or path.read_text(encoding='utf-8') != text:
+        partial = path.with_suffix(f'.{os.getpid()}.partial')
+        partial.write_text(text, encoding='utf-8')
+        os.replace(partial, path)         # whole for any other process reading it
+    return path
 
 
 def flight_figures(spec: CampaignSpec, world: World, t: np.ndarray, rows: np.ndarray,

@@ -100,8 +100,7 @@ def write_results(spec: CampaignSpec, out: Path) -> str:
         lines += ['', 'Failures by reason: ' + '; '.join(
             f'`{name}` ' + ', '.join(f'{r} {k}' for r, k in sorted(v.items()))
             for name, v in reasons.items() if v) + '.']
-    lines += ['', '| figure | ' + ' | '.join(f'`{s}` mean | `{s}` p95' for s in by_set) + ' |',
-              '|---|' + '---|---|' * len(by_set)]
+    table = {}        # metric -> [mean, p95] texts per set
     for metric in METRICS:
         label, unit, scale = DISPLAY[metric]
         cells = []
@@ -121,10 +120,14 @@ def write_results(spec: CampaignSpec, out: Path) -> str:
             note = f' ({never} never)' if never else ''
             cells += [mean.text(scale) + note, p95.text(scale)]
         if any(cell != '-' for cell in cells):
-            lines.append(f'| {label} ({unit}) | ' + ' | '.join(cells) + ' |')
-    pairs = list(combinations(spec.controllers, 2))
+            table[metric] = cells
+    lines += [''] + _figure_table(table, list(by_set))
+    pairs = compared_pairs(spec.controllers)
     if pairs:
-        lines += ['', 'Paired differences (the same worlds; lower is better; neither failed):',
+        lines += ['', 'Paired differences (the same worlds; lower is better; neither failed'
+                  + ('' if len(spec.controllers) <= WIDE_SETS else
+                     f'; each set against `{spec.controllers[0]}` and '
+                     f'`{spec.controllers[-1]}`') + '):',
                   '', '| figure | pair | mean A - B | A better in |', '|---|---|---|---|']
         for metric in METRICS:
             label, unit, scale = DISPLAY[metric]
@@ -145,6 +148,36 @@ def write_results(spec: CampaignSpec, out: Path) -> str:
     (out / 'summary.md').write_text(text, encoding='utf-8')
     write_figures(spec, by_set, out / 'figures')
     return text
+
+
+#: Up to this many sets: one column pair per set and every pair compared.
+WIDE_SETS = 3
+
+
+def compared_pairs(controllers) -> list[tuple[str, str]]:
+    """Every pair of up to :data:`WIDE_SETS` sets; beyond, each set against the first
+    and the last of the spec's list (the proposed set and the baseline, say)."""
+    if len(controllers) <= WIDE_SETS:
+        return list(combinations(controllers, 2))
+    first, last = controllers[0], controllers[-1]
+    middle = controllers[1:-1]
+    return [(first, c) for c in (*middle, last)] + [(c, last) for c in middle]
+
+
+def _figure_table(table: dict, sets: list[str]) -> list[str]:
+    """Mean and p95 per figure and set: a column pair per set, or (many sets) a row each."""
+    if len(sets) <= WIDE_SETS:
+        return (['| figure | ' + ' | '.join(f'`{s}` mean | `{s}` p95' for s in sets) + ' |',
+                 '|---|' + '---|---|' * len(sets)] +
+                [f'| {DISPLAY[m][0]} ({DISPLAY[m][1]}) | ' + ' | '.join(cells) + ' |'
+                 for m, cells in table.items()])
+    lines = ['| figure | set | mean | p95 |', '|---|---|---|---|']
+    for metric, cells in table.items():
+        for k, name in enumerate(sets):
+            if cells[2 * k] != '-':
+                label = f'{DISPLAY[metric][0]} ({DISPLAY[metric][1]})' if k == 0 else ''
+                lines.append(f'| {label} | `{name}` | {cells[2 * k]} | {cells[2 * k + 1]} |')
+    return lines
 
 
 def write_figures(spec: CampaignSpec, by_set: dict, directory: Path) -> list[Path]:

@@ -15,6 +15,17 @@ A spec file (``config/campaigns/<name>.yaml``) holds one mapping, ``campaign``:
 ``flights``, ``seed``, ``chunk_flights``
     How many worlds, the campaign seed (world i's draws depend on
     (seed, i) only) and how many worlds one task flies.
+``gains``
+    Optional ``<set>: <parameter file>`` (a path relative to the spec's
+    directory): that set flies the file's gains, as the ablation's
+    ``--gains`` does, instead of its parts' ``config/`` files (e.g. the
+    ablation combinations' own tuned gains). The file's text travels with
+    every task, so the workers need not have it.
+``worlds_of``
+    Optional: another campaign's name; its ``scenario``, ``conditions``,
+    ``seed``, ``duration_s``, ``settle_s``, ``limits`` and ``sample`` (which
+    this file may then not give), so that world i is the same world in
+    both (e.g. other controller sets over the same worlds).
 ``duration_s``, ``settle_s``, ``limits``
     The flight length (default: the scenario's), when the take-off is
     over for the path, mass and failure figures, and the failure limits.
@@ -32,6 +43,7 @@ A spec file (``config/campaigns/<name>.yaml``) holds one mapping, ``campaign``:
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -121,6 +133,12 @@ class CampaignSpec:
     settle_s: float
     limits: Limits
     sample: tuple[tuple[str, Distribution], ...]
+    #: (set, the file as named in the spec, its text) per set with its own gains.
+    gains: tuple[tuple[str, str, str], ...] = ()
+
+    def gains_text(self, controller: str) -> Optional[str]:
+        """The text of ``controller``'s own gains file, or None (its config/ files)."""
+        return next((text for name, _, text in self.gains if name == controller), None)
 
     def with_run_options(self, flights: Optional[int] = None,
                          seed: Optional[int] = None) -> 'CampaignSpec':
@@ -223,7 +241,61 @@ def _finite(d: MappingReader, key: str, value: Any) -> float:
 
 
 SPEC_KEYS = {'description', 'scenario', 'controllers', 'conditions', 'flights', 'seed',
-             'chunk_flights', 'duration_s', 'settle_s', 'limits', 'sample'}
+             'chunk_flights', 'duration_s', 'settle_s', 'limits', 'sample', 'gains'}
+
+
+def _gains(r: MappingReader, path: Path, controllers, vehicle: VehicleParams
+           ) -> tuple[tuple[str, str, str], ...]:
+    """``gains``: each file read and built as the ablation builds it (a bad one is refused)."""
+    if not r.has('gains'):
+        return ()
+    from quad_common.config import load_schedule
+    from quad_sim.analysis.ablation import overrides_of
+    from quad_sim.engine.offline import build_controller_set
+    g = r.child('gains')
+    out = []
+    for name, given in g.data.items():
+        key = g.key(str(name))
+        if name not in controllers:
+            raise ConfigError(r.source, key, f'{name!r} is not one of the controllers '
+                              f'({", ".join(controllers)})')
+        file = (path.parent / str(given)).resolve()
+        if not file.is_file():
+            raise ConfigError(r.source, key, f'no such parameter file {file}')
+        combination = BY_NAME[name]
+        try:
+            build_controller_set(combination.base_set, vehicle, load_schedule(), file,
+                                 combination.estimator,
+                                 overrides=overrides_of(combination, None, attitude_gains=False))
+        except ConfigError as exc:
+            raise ConfigError(r.source, key, str(exc)) from exc
+        out.append((str(name), str(given), file.read_text(encoding='utf-8')))
+    return tuple(out)
+
+
+#: What a world is made of: the keys ``worlds_of`` takes from the other campaign.
+WORLD_KEYS = ('scenario', 'conditions', 'seed', 'duration_s', 'settle_s', 'limits', 'sample')
+
+
+def _with_worlds_of(r: MappingReader, vehicle: VehicleParams) -> MappingReader:
+    """``worlds_of: NAME``: the world keys of campaign NAME (validated), the rest this
+    file's: the same seed and sampling give world i the same draws in both."""
+    other = str(r.raw('worlds_of'))
+    given = [key for key in WORLD_KEYS if r.has(key)]
+    if given:
+        raise ConfigError(r.source, r.key(given[0]), f'comes from worlds_of {other!r}; '
+                          'give it there or drop worlds_of')
+    try:
+        load_campaign(other, vehicle)
+    except ConfigError as exc:
+        raise ConfigError(r.source, r.key('worlds_of'), str(exc)) from exc
+    theirs = load_yaml_file(campaign_path(other))['campaign']
+    if 'worlds_of' in theirs:
+        raise ConfigError(r.source, r.key('worlds_of'), f'{other!r} takes its worlds from '
+                          f'{theirs["worlds_of"]!r}: name that one')
+    merged = {**{key: theirs[key] for key in WORLD_KEYS if key in theirs},
+              **{key: value for key, value in r.data.items() if key != 'worlds_of'}}
+    return MappingReader(r.source, merged, r.path)
 
 
 def load_campaign(name: str | Path, vehicle: VehicleParams) -> CampaignSpec:
@@ -244,7 +316,9 @@ def load_campaign(name: str | Path, vehicle: VehicleParams) -> CampaignSpec:
     top = MappingReader(source, load_yaml_file(path), '')
     top.check_keys({'campaign'})
     r = top.child('campaign')
-    r.check_keys(SPEC_KEYS)
+    r.check_keys(SPEC_KEYS | {'worlds_of'})
+    if r.has('worlds_of'):
+        r = _with_worlds_of(r, vehicle)
     scenario = str(r.raw('scenario'))
     if scenario not in available_scenarios():
         raise ConfigError(source, r.key('scenario'), f'no such scenario {scenario!r} '
@@ -291,7 +365,7 @@ def load_campaign(name: str | Path, vehicle: VehicleParams) -> CampaignSpec:
         flights=r.integer('flights', 100, minimum=1), seed=r.integer('seed', 1),
         chunk_flights=r.integer('chunk_flights', 8, minimum=1),
         duration_s=duration_s, settle_s=settle_s, limits=limits,
-        sample=tuple(sorted(sample)))
+        sample=tuple(sorted(sample)), gains=_gains(r, path, controllers, vehicle))
 
 
 def spec_summary(spec: CampaignSpec) -> Mapping[str, Any]:
@@ -308,4 +382,6 @@ def spec_summary(spec: CampaignSpec) -> Mapping[str, Any]:
         'limits': {f.name: getattr(spec.limits, f.name) for f in fields(Limits)},
         'sample': {name: {d.kind: list(d.values) if d.kind in ('uniform', 'choice') else
                           {'centre': d.centre, 'spread': d.spread, 'min': d.low,
-                           'max': d.high}} for name, d in spec.sample}}
+                           'max': d.high}} for name, d in spec.sample},
+        'gains': {name: {'file': given, 'sha256': hashlib.sha256(text.encode()).hexdigest()}
+                  for name, given, text in spec.gains}}
