@@ -214,8 +214,8 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='run_campaign', description='Fly a Monte Carlo campaign: every sampled world '
         'with every controller set of the spec, on a Dask cluster or this machine.')
-    p.add_argument('spec', help='a campaign of config/campaigns/ (airdrop_robustness, '
-                   'spraying_robustness) or a spec file')
+    p.add_argument('spec', help='a campaign of config/campaigns/ (e.g. airdrop_robustness; '
+                   'docs/campaigns.md lists them) or a spec file')
     p.add_argument('--out', required=True, help='output directory')
     p.add_argument('--flights', type=int, help='worlds to sample (default: the spec\'s)')
     p.add_argument('--seed', type=int, help='campaign seed (default: the spec\'s)')
