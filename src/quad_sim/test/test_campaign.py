@@ -188,6 +188,26 @@ def test_releases_beyond_the_payload_are_cut(tmp_path):
     assert world.released_kg == pytest.approx(payload)
 
 
+def test_force_and_flow_scales(tmp_path):
+    forces = load_campaign(write_spec(tmp_path, SHORT.replace('scenario: airdrop',
+                                                              'scenario: disturbance').replace(
+        '  sample:', '  sample:\n    disturbance.scale: {choice: [2.0]}\n'
+        '    disturbance.delay_s: {choice: [1.5]}')), VEHICLE)
+    base = load_scenario('disturbance', VEHICLE)
+    world = sample_world(forces, 0, base, load_conditions('ideal'), VEHICLE)
+    assert [(f.t_s, f.force_n) for f in world.scenario.program.forces] == [
+        (f.t_s + 1.5, tuple(2.0 * c for c in f.force_n)) for f in base.program.forces]
+    flow = load_campaign(write_spec(tmp_path, SHORT.replace('scenario: airdrop',
+                                                            'scenario: spraying').replace(
+        '  sample:', '  sample:\n    flow.scale: {choice: [1.5]}')), VEHICLE)
+    base = load_scenario('spraying', VEHICLE)
+    world = sample_world(flow, 0, base, load_conditions('ideal'), VEHICLE)
+    (scaled,), (shipped,) = world.scenario.program.flows, base.program.flows
+    assert scaled.points_kg_s == tuple((t, 1.5 * r) for t, r in shipped.points_kg_s)
+    # 1.5 x 16 kg would be sprayed: the tank holds the sampled payload, which is what leaves.
+    assert world.released_kg == pytest.approx(world.scenario.initial_payload_kg)
+
+
 def test_a_flights_row_does_not_depend_on_its_chunk(short):
     scenario = load_scenario(short.scenario, VEHICLE)
     conditions = load_conditions(short.conditions)

@@ -40,7 +40,7 @@ class World:
     values: Mapping[str, float]      # quantity -> value, with 'noise_seed'
     scenario: Scenario
     conditions: Conditions
-    released_kg: float               # what the drops (or the flow's profile) release
+    released_kg: float               # what the programme releases (within the payload), kg
 
 
 def sample_values(spec: CampaignSpec, index: int) -> dict[str, float]:
