@@ -32,7 +32,7 @@ scenario player publishes and the offline engine applies, identically.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
@@ -327,8 +327,21 @@ def load_scenario(name: str, vehicle: VehicleParams) -> Scenario:
                             tuple(sorted(drops, key=lambda d: d.t_s)),
                             tuple(sorted(flows, key=lambda f: f.t_s)),
                             tuple(sorted(forces, key=lambda f: f.t_s))), criteria)
-    object.__setattr__(scenario, '_initial_mass_kg', vehicle.airframe_mass_kg + payload)
+    return _with_takeoff_mass(scenario, vehicle)
+
+
+def _with_takeoff_mass(scenario: Scenario, vehicle: VehicleParams) -> Scenario:
+    """Set what :attr:`Scenario.initial_mass_kg` reads: airframe + initial payload."""
+    object.__setattr__(scenario, '_initial_mass_kg',
+                       vehicle.airframe_mass_kg + scenario.initial_payload_kg)
     return scenario
+
+
+def varied(scenario: Scenario, vehicle: VehicleParams, initial_payload_kg: float,
+           program: Program) -> Scenario:
+    """``scenario`` with another payload and programme (a campaign's world)."""
+    return _with_takeoff_mass(replace(scenario, initial_payload_kg=initial_payload_kg,
+                                      program=program), vehicle)
 
 
 def _path(p: MappingReader) -> TrajectorySetpoint:

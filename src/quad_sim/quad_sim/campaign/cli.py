@@ -246,10 +246,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         return 2
     try:
         spec = load_campaign(args.spec, load_vehicle()).with_run_options(
-            args.flights, args.seed)
-        if args.chunk_flights:
-            from dataclasses import replace
-            spec = replace(spec, chunk_flights=args.chunk_flights)
+            args.flights, args.seed, args.chunk_flights)
         options = _options(spec)
     except ConfigError as exc:
         print(f'run_campaign: configuration error: {exc}', file=sys.stderr)

@@ -62,7 +62,8 @@ from quad_sim.analysis.metrics import (LOWPASS_WINDOW_S, MASS_CHANGE_WINDOW_S,
                                        worst_drop_change)
 from quad_sim.conditions import Conditions
 from quad_sim.engine import BatchRun, OfflineRun
-from quad_sim.plant.mixer import mixer_matrix
+from quad_sim.plant.kernel import inverse_mix
+from quad_sim.plant.payload import FlowProfile
 from quad_sim.scenario import Scenario
 
 from quad_sim.campaign.spec import CampaignSpec
@@ -181,13 +182,15 @@ def flight_figures(spec: CampaignSpec, world: World, t: np.ndarray, rows: np.nda
 
 
 def _mass_change_deviation(t, z_error, drops_s, scenario: Scenario):
-    """The scenarios' drop statistic, with each flow's window from its start to 10 s
-    after its profile ends."""
+    """The scenarios' drop statistic, with each flow's window from the start of its release
+    to 10 s after it stops (:meth:`FlowProfile.active_span`, as the reports take it)."""
     worst = worst_drop_change(t, z_error, drops_s)
     for flow in scenario.program.flows:
-        end = flow.t_s + flow.points_kg_s[-1][0]
-        change = lowpassed_change(t, trailing_mean(t, z_error, LOWPASS_WINDOW_S), flow.t_s,
-                                  min(end + MASS_CHANGE_WINDOW_S, float(t[-1])))
+        span = FlowProfile(flow.t_s, flow.points_kg_s).active_span()
+        if span is None:
+            continue
+        change = lowpassed_change(t, trailing_mean(t, z_error, LOWPASS_WINDOW_S), span[0],
+                                  min(span[1] + MASS_CHANGE_WINDOW_S, float(t[-1])))
         if change is not None:
             worst = change if worst is None else max(worst, change)
     return worst
@@ -195,9 +198,9 @@ def _mass_change_deviation(t, z_error, drops_s, scenario: Scenario):
 
 def _saturated_s(wrench: np.ndarray, vehicle: VehicleParams, tick_s: float) -> float:
     """Time the commanded wrench needs a rotor speed outside the true vehicle's limits, s."""
-    inverse = np.linalg.inv(mixer_matrix(vehicle.arm_length_m, vehicle.thrust_coeff_n_s2,
-                                         vehicle.drag_torque_coeff_n_m_s2))
-    speed_sq = wrench @ inverse.T
+    b, d = vehicle.thrust_coeff_n_s2, vehicle.drag_torque_coeff_n_m_s2
+    # The plant's closed-form inverse of Eq. (9), on the whole column at once.
+    speed_sq = np.stack(inverse_mix.py_func(b, vehicle.arm_length_m * b, d, *wrench.T), axis=1)
     outside = np.any((speed_sq < vehicle.rotor_speed_min_rad_s ** 2)
                      | (speed_sq > vehicle.rotor_speed_max_rad_s ** 2), axis=1)
     return tick_s * int(np.count_nonzero(outside))

@@ -58,11 +58,9 @@ def read_table(out: Path):
 
 def columns(table, spec: CampaignSpec) -> dict[str, dict[str, np.ndarray]]:
     """Per set, each column as an array over the worlds in order (the pairs align)."""
-    out = {}
-    for name in spec.controllers:
-        mask = np.asarray(table.column('controller').to_pylist()) == name
-        out[name] = {c: np.asarray(table.column(c).to_pylist())[mask] for c in table.column_names}
-    return out
+    arrays = {c: np.asarray(table.column(c).to_pylist()) for c in table.column_names}
+    return {name: {c: values[arrays['controller'] == name] for c, values in arrays.items()}
+            for name in spec.controllers}
 
 
 def write_results(spec: CampaignSpec, out: Path) -> str:

@@ -140,12 +140,13 @@ class CampaignSpec:
         """The text of ``controller``'s own gains file, or None (its config/ files)."""
         return next((text for name, _, text in self.gains if name == controller), None)
 
-    def with_run_options(self, flights: Optional[int] = None,
-                         seed: Optional[int] = None) -> 'CampaignSpec':
-        """The spec with ``--flights`` / ``--seed`` of the command line."""
+    def with_run_options(self, flights: Optional[int] = None, seed: Optional[int] = None,
+                         chunk_flights: Optional[int] = None) -> 'CampaignSpec':
+        """The spec with ``--flights`` / ``--seed`` / ``--chunk-flights`` (None: the spec's)."""
         from dataclasses import replace
-        return replace(self, flights=self.flights if flights is None else flights,
-                       seed=self.seed if seed is None else seed)
+        return replace(self, flights=flights or self.flights,
+                       seed=self.seed if seed is None else seed,
+                       chunk_flights=chunk_flights or self.chunk_flights)
 
 
 def quantities(vehicle: VehicleParams) -> dict[str, Quantity]:

@@ -10,7 +10,7 @@ the same world (the paired design).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from typing import Mapping
 
 import numpy as np
@@ -19,7 +19,8 @@ from quad_common.config import VehicleParams
 from quad_common.param_spec import from_mapping
 
 from quad_sim.conditions import Conditions, SensorConditions
-from quad_sim.scenario import DropEvent, FlowEvent, ForceEvent, Program, Scenario
+from quad_sim.plant.payload import FlowProfile
+from quad_sim.scenario import DropEvent, FlowEvent, ForceEvent, Program, Scenario, varied
 
 from quad_sim.campaign.spec import CampaignSpec
 
@@ -100,17 +101,15 @@ def _scenario(base: Scenario, values: Mapping[str, float], vehicle: VehicleParam
         flows = tuple(FlowEvent(f.t_s, tuple((t, rate * scale) for t, rate in f.points_kg_s))
                       for f in flows)
     if flows:
-        released = min(payload, sum(_flow_total_kg(f) for f in flows))
+        released = min(payload, sum(_flow_release_kg(f) for f in flows))
     forces = program.forces
     if 'disturbance.scale' in values or 'disturbance.delay_s' in values:
         scale, delay = values.get('disturbance.scale', 1.0), values.get('disturbance.delay_s',
                                                                           0.0)
         forces = tuple(ForceEvent(f.t_s + delay, tuple(scale * c for c in f.force_n))
                        for f in forces)
-    flown = replace(base, initial_payload_kg=payload,
-                    program=Program(program.setpoints, drops, flows, forces))
-    object.__setattr__(flown, '_initial_mass_kg', vehicle.airframe_mass_kg + payload)
-    return flown, released
+    return varied(base, vehicle, payload, Program(program.setpoints, drops, flows, forces)), \
+        released
 
 
 def _drop_programme(drops, values: Mapping[str, float]) -> tuple[DropEvent, ...]:
@@ -138,8 +137,10 @@ def _within_payload(drops, payload_kg: float) -> tuple[tuple[DropEvent, ...], fl
     return tuple(out), payload_kg - left
 
 
-def _flow_total_kg(flow: FlowEvent) -> float:
-    """The integral of a piecewise-linear rate profile (trapezoids), kg."""
-    points = flow.points_kg_s
-    return math.fsum(0.5 * (r0 + r1) * (t1 - t0)
-                     for (t0, r0), (t1, r1) in zip(points[:-1], points[1:]))
+def _flow_release_kg(flow: FlowEvent) -> float:
+    """What a profile releases in all, kg (exact; inf if its rate is held above 0)."""
+    profile = FlowProfile(flow.t_s, flow.points_kg_s)
+    span = profile.active_span()
+    if span is None:
+        return 0.0
+    return math.inf if math.isinf(span[1]) else profile.released_kg(0.0, span[1])
