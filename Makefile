@@ -4,6 +4,8 @@
 #   make test   set up if needed, colcon build + colcon test + system tests
 #   make bench  every benchmark -> docs/benchmarks.md;  make soak  the 20 min soak run
 #   make fuzz   hostile input on every input topic, 150 s simulated (test/test_fuzz.py)
+#   make paper  every scenario of the paper under ideal and realistic conditions ->
+#               runs/paper/ (its ten figures and paper.md; docs/paper/ is a copy)
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 PYTHON ?= python3
@@ -14,7 +16,7 @@ PACKAGES := $(wildcard src/*/package.xml)
 SOURCES := $(shell find src config -type f \( -name '*.py' -o -name '*.xml' -o -name '*.cfg' -o -name '*.yaml' \) -not -path '*/__pycache__/*')
 BUILD_STAMP := install/.built
 
-.PHONY: setup build test unit-test system-test run bench bench-deps bench-tuning soak fuzz clean
+.PHONY: setup build test unit-test system-test run paper bench bench-deps bench-tuning soak fuzz clean
 
 setup: $(BUILD_STAMP)
 
@@ -60,6 +62,12 @@ run: $(BUILD_STAMP)
 	scripts/ros2run quad_sim run_scenario airdrop --compare --no-fail-on-criteria --out runs/airdrop
 	scripts/ros2run quad_sim run_scenario airdrop --compare --no-fail-on-criteria \
 	  --conditions realistic --out runs/airdrop-realistic
+
+# The paper reproduced: 7 scenarios x {ideal, realistic} x {fo_ib, pid}, 28 lockstep
+# flights (about 25 min here), then the figures and claims from the bags.
+# QUAD_PAPER_ARGS=--reuse flies only the runs not yet in runs/paper/.
+paper: $(BUILD_STAMP)
+	scripts/ros2run quad_sim make_paper --out runs/paper $${QUAD_PAPER_ARGS:-}
 
 # Benchmark-only dependencies (rotorpy, pinned with its hash) go to .bench-site/,
 # on the path of the benchmarks only: never into the runtime venv or its lock.

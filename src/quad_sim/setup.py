@@ -30,6 +30,7 @@ setup(
             'tune_gains = quad_sim.tuning.cli:main',
             'quad_cmd = quad_sim.command:main',
             'run_campaign = quad_sim.campaign.cli:main',
+            'make_paper = quad_sim.paper_cli:main',
         ],
     },
 )
