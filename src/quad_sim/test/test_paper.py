@@ -81,6 +81,18 @@ def test_yaw_step_overshoot_of_a_damped_response():
     assert steps[0]['overshoot_pct'] == pytest.approx(expected, rel=1e-3)
 
 
+def test_attitude_settling_of_a_decaying_roll_is_tau_ln_of_the_peak_over_the_band():
+    tau, peak_deg = 0.5, 20.0
+    run = _run()
+    run.euler_rad.values[:, 0] = np.radians(peak_deg) * np.exp(-T / tau)
+    run.euler_rad.values[:, 1] = np.radians(2.0) * (T > 11.0)    # leaves the band, stays out
+    att = paper.attitude_settling(run)
+    assert att['roll']['peak_deg'] == pytest.approx(peak_deg)
+    assert att['roll']['settling_s'] == pytest.approx(
+        tau * math.log(peak_deg / paper.ATTITUDE_BAND_DEG), abs=0.002)
+    assert att['pitch'] == {'peak_deg': pytest.approx(2.0), 'settling_s': None}
+
+
 def test_no_attitude_setpoint_means_no_yaw_steps():
     assert paper.yaw_steps(_run()) == []
 
