@@ -22,6 +22,7 @@ from quad_sim import paper_cli
 from quad_sim.analysis import paper
 from quad_sim.analysis.metrics import PoseReference, RunSignals, Series
 from quad_sim.analysis.report import RunData, report_bag
+from quad_sim.scenario import available_scenarios
 
 from test_report import FO_IB, PID, SCENARIO_YAML, write_run_bag
 
@@ -125,6 +126,12 @@ def test_drop_residuals_average_the_second_before_the_next_drop():
     position[:, 2] -= np.where(T < 4.0, 0.0, np.where(T < 8.0, 0.004, 0.02))
     residuals = paper.drop_residuals(_run(position=position, true_mass=mass))
     assert residuals == pytest.approx([0.004, 0.02], abs=1e-4)
+
+
+def test_every_figure_comes_from_a_flown_scenario_that_is_shipped():
+    assert {scenario for scenario, _, _ in paper.FIGURES.values()} <= set(paper.SCENARIOS)
+    assert set(paper.SCENARIOS) <= set(available_scenarios())
+    assert len(paper.FIGURES) == 10
 
 
 def test_verdict_words():

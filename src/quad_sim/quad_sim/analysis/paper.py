@@ -35,8 +35,10 @@ import numpy as np
 from quad_sim.analysis import metrics
 from quad_sim.analysis.report import RunData, load_run
 
+#: Fig. 10's scenario: the paper's "within 0.7 m" read as 0.7 m/s^2 (its YAML says why).
+DISTURBANCE = 'disturbance_paper'
 #: The scenarios ``make paper`` flies, in flying order (cheap ones first).
-SCENARIOS = ('constant_mass', 'heading', 'airdrop', 'spraying', 'disturbance', 'rectangle',
+SCENARIOS = ('constant_mass', 'heading', 'airdrop', 'spraying', DISTURBANCE, 'rectangle',
              'spiral')
 #: ``ideal``: the paper's assumptions; ``realistic``: estimated state, rotor lag, mismatch.
 CONDITIONS = ('ideal', 'realistic')
@@ -335,7 +337,7 @@ def claims(flights: Flights, conditions: Sequence[str] = CONDITIONS) -> list[Cla
     rows.append(Claim('the position controller compensates force disturbances and re-establishes '
                       'stability (Fig. 10)', 'shown, no number',
                       'back within 1 cm after every force change, final error below 2 cm',
-                      *per('disturbance', disturbance)))
+                      *per(DISTURBANCE, disturbance)))
 
     for scenario, fig in (('rectangle', '11a'), ('spiral', '11b')):
         rows.append(Claim(f'the proposed control tracks the {scenario} path with variable mass '
@@ -542,7 +544,7 @@ FIGURES = {
     'fig9a_flow_rate.png': ('spraying', fig_flow_rate, 'Fig. 9a: spraying flow rate, and the '
                             'mass'),
     'fig9b_altitude.png': ('spraying', fig_altitude, 'Fig. 9b: altitude while spraying'),
-    'fig10_disturbance.png': ('disturbance', fig_disturbance, 'Fig. 10: position under random '
+    'fig10_disturbance.png': (DISTURBANCE, fig_disturbance, 'Fig. 10: position under random '
                               'force disturbances'),
     'fig11a_rectangle.png': ('rectangle', fig_path, 'Fig. 11a: rectangular path with an '
                              'airdrop at each corner'),
@@ -596,10 +598,11 @@ ERRATA = (
      '`airdrop` releases 2.5 kg at 10, 20, ..., 60 s (25 → 10 kg) and no more: a seventh '
      'would exceed the 1 kg left. The simulator refuses any drop beyond the payload.'),
     ('"Random disturbances (amplitude within 0.7 m)" gives a length for a force.',
-     '`disturbance` applies seeded force steps of 10-30 N (0.4-1.2 m/s² on 25 kg), one axis '
-     'at a time, held 6 s, and the Fig. 10 numbers below give the displacement they cause. '
-     'The forces are not re-sized to 0.7 m: which displacement the paper meant (open loop, '
-     'closed loop, which controller) is not defined, and every sizing would be our choice.'),
+     'Read as 0.7 m/s²: the disturbance enters the control laws as D/m (Eq. 24-29), an '
+     'acceleration. Fig. 10 flies `disturbance_paper`: seeded force steps of 0.35-0.7 m/s² '
+     'times the 25 kg take-off mass (8.75-17.5 N), one axis at a time, held 6 s. A '
+     'displacement of 0.7 m is out of reach of held steps: 29.5 N moved the proposed set by '
+     '57 mm. `disturbance` (10-30 N) is the harder test the tuning and the ablation use.'),
     ('Fig. 11 sets "φd = θd = 0", which cannot track a path: the position loop acts through '
      'φd and θd.',
      'The position controller commands φd and θd (Eq. 11\'s Ux, Uy) on the paths as in '
@@ -666,7 +669,7 @@ def _numbers_tables(flights: Flights, conditions: Sequence[str]) -> list[str]:
               '', *_header('conditions', 'set', 'peak x / y / z', 'back within 1 cm, x / y / z')]
     for cond in conditions:
         for name in SETS:
-            rec = force_recovery(flights[('disturbance', cond)][name].run)
+            rec = force_recovery(flights[(DISTURBANCE, cond)][name].run)
             lines.append(_row(
                 cond, name,
                 _triple([_mm(rec[a]['peak_m']) for a in metrics.AXES], '.1f', ' mm', '-'),
