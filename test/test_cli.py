@@ -44,7 +44,7 @@ NODE_EXECUTABLES = {
 }
 #: Executables with an argparse command line (their --help is argparse's).
 ARGPARSE_EXECUTABLES = ('run_scenario', 'bag_info', 'bag_report', 'bag_replay', 'tune_gains',
-                        'bag_record')
+                        'bag_record', 'make_paper')
 
 
 @pytest.fixture
