@@ -13,7 +13,8 @@ time, go to standard output.
 
 Exit status: 0 when every run flew and the paper was written (a controller
 that fails a scenario's criteria is a result, not an error); 1 if a run
-failed (its log is named); 2 for bad arguments.
+failed (its log is named) or a run's bag or report cannot be read (the
+message names it); 2 for bad arguments.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from typing import Optional, Sequence
 from quad_common.isolation import find_executable
 
 from quad_sim.analysis import paper
+from quad_sim.analysis.report import REPORT_ERRORS
 
 
 def _clock(seconds: float) -> str:
@@ -99,8 +101,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     args = parser.parse_args(argv)
     try:
         return run(Path(args.out), paper.SCENARIOS, paper.CONDITIONS, args.reuse)
-    except paper.PaperError as exc:
-        print(f'make_paper: {exc}', file=sys.stderr)
+    except (paper.PaperError, *REPORT_ERRORS) as exc:
+        print(f'make_paper: error: {exc}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print('\nmake_paper: interrupted; `make_paper --reuse` flies only the missing runs',

@@ -207,3 +207,23 @@ def test_a_missing_run_is_named(tmp_path):
                        match=r'constant_mass-ideal/fo_ib: no report\.json \(was constant_mass '
                        r'flown under ideal\?\)'):
         paper.load_flights(tmp_path)
+
+
+def test_a_corrupt_bag_is_one_clear_error_line(paper_root, tmp_path, capsys):
+    """A tree whose first bag is garbage: exit 1, the message names the file, no traceback."""
+    for s in paper.SCENARIOS:
+        for cond in paper.CONDITIONS:
+            for name in paper.SETS:
+                d = paper.flight_dir(tmp_path, s, cond) / name
+                d.mkdir(parents=True)
+                source = paper.flight_dir(paper_root, s, cond) / name
+                (d / 'report.json').write_text((source / 'report.json').read_text())
+                (d / 'bag').symlink_to(source / 'bag')
+    first = paper.flight_dir(tmp_path, paper.SCENARIOS[0], paper.CONDITIONS[0]) / 'fo_ib'
+    (first / 'bag').unlink()
+    (first / 'bag').mkdir()
+    (first / 'bag' / 'bag_0.mcap').write_bytes(b'not an mcap file')
+    assert paper_cli.main(['--out', str(tmp_path), '--reuse']) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('make_paper: error: '), err
+    assert 'constant_mass-ideal/fo_ib/bag' in err[0]

@@ -123,6 +123,13 @@ class ReportError(ValueError):
     """A bag cannot be reported on: no odometry, an invalid message, bad custom data."""
 
 
+#: What reading and reporting on a bag can raise for bad input: a command prints it and
+#: exits 1. OSError also covers a missing bag (BagNotFoundError) and an unwritable output
+#: directory.
+REPORT_ERRORS = (OSError, BagCorruptError, UnsupportedBagError, MessageDeserializationError,
+                 UnknownMessageTypeError, ReportError, MetricsInputError, ConfigError)
+
+
 # -- reading a bag -----------------------------------------------------------------------
 @dataclass(frozen=True)
 class RunData:
@@ -1243,9 +1250,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except ReportExists as err:
         print(f'{PROG}: {err}', file=sys.stderr)
         return 2
-    # OSError also covers a missing bag (BagNotFoundError) and an unwritable output directory.
-    except (OSError, BagCorruptError, UnsupportedBagError, MessageDeserializationError,
-            UnknownMessageTypeError, ReportError, MetricsInputError, ConfigError) as err:
+    except REPORT_ERRORS as err:
         print(f'{PROG}: error: {err}', file=sys.stderr)
     return 1
 
