@@ -124,8 +124,8 @@ def attitude_settling(run: RunData, t_from_s: float = 0.0) -> dict:
     :data:`ATTITUDE_BAND_DEG` of level (s after ``t_from_s``; None: never)."""
     t = run.euler_rad.t_s
     out = {}
+    sel = t >= t_from_s
     for k, name in enumerate(('roll', 'pitch')):
-        sel = t >= t_from_s
         deg = np.degrees(run.euler_rad.values[sel, k])
         settle = metrics.time_to_stay_within(t[sel], deg, ATTITUDE_BAND_DEG)
         out[name] = {'peak_deg': float(np.max(np.abs(deg))),
@@ -288,8 +288,8 @@ def claims(flights: Flights, conditions: Sequence[str] = CONDITIONS) -> list[Cla
     def drop_effect(f):
         mc = f['fo_ib'].report.get('mass_changes') or {}
         lp, raw = mc.get('max_altitude_deviation_lowpass_m'), mc.get('max_altitude_deviation_m')
-        return (f'{_fmt(None if lp is None else 1e3 * lp, ".1f", " mm")} low-passed '
-                f'({_fmt(None if raw is None else 1e3 * raw, ".1f", " mm")} raw peak)',
+        return (f'{_fmt(_mm(lp), ".1f", " mm")} low-passed ({_fmt(_mm(raw), ".1f", " mm")} raw '
+                'peak)',
                 lp is not None and lp < PAPER_DROP_EFFECT_M)
     rows.append(Claim('a 2.5 kg drop moves the altitude less than 0.01 m (Fig. 8b)', '< 0.01 m',
                       'the worst low-passed |z - z_ref| after a drop below 0.01 m '
@@ -374,7 +374,7 @@ def _overlay(ax, runs: Mapping[str, RunData], series: Callable[[RunData], tuple]
         ax.plot(t, y, color=COLORS[name], label=LABELS[name])
 
 
-def fig_mass(runs: Mapping[str, RunData], fig_no: str):
+def fig_mass(runs: Mapping[str, RunData]):
     """Fig. 6 / 8a: the true mass and the proposed set's estimate (PID has none)."""
     fig, (ax,) = _figure(1, 1.9)
     run = runs['fo_ib']
@@ -389,7 +389,7 @@ def fig_mass(runs: Mapping[str, RunData], fig_no: str):
     return fig
 
 
-def fig_position(runs: Mapping[str, RunData], fig_no: str):
+def fig_position(runs: Mapping[str, RunData]):
     """Fig. 7a: x, y, z against the reference."""
     fig, axes = _figure(3)
     ref_run = runs['fo_ib']
@@ -405,7 +405,7 @@ def fig_position(runs: Mapping[str, RunData], fig_no: str):
     return fig
 
 
-def fig_attitude(runs: Mapping[str, RunData], fig_no: str):
+def fig_attitude(runs: Mapping[str, RunData]):
     """Fig. 7b: roll, pitch, yaw in degrees."""
     fig, axes = _figure(3)
     for k, (ax, name) in enumerate(zip(axes, ('roll $\\varphi$', 'pitch $\\theta$',
@@ -417,7 +417,7 @@ def fig_attitude(runs: Mapping[str, RunData], fig_no: str):
     return fig
 
 
-def fig_altitude(runs: Mapping[str, RunData], fig_no: str):
+def fig_altitude(runs: Mapping[str, RunData]):
     """Fig. 8b / 9b: z and z - z_ref (mm) from 2 s before the first mass change, the
     changes marked (the take-off is Fig. 7a's)."""
     fig, axes = _figure(2, 1.45)
@@ -428,7 +428,8 @@ def fig_altitude(runs: Mapping[str, RunData], fig_no: str):
             t = r.signals.position.t_s
             zz = r.signals.position.values[:, 2]
             zz = 1e3 * (zz - _reference(r)[:, 2]) if error else zz
-            return t[t >= t_from], zz[t >= t_from]
+            late = t >= t_from
+            return t[late], zz[late]
         _overlay(ax, runs, z)
     for t in changes:
         for ax in axes:
@@ -441,7 +442,7 @@ def fig_altitude(runs: Mapping[str, RunData], fig_no: str):
     return fig
 
 
-def fig_flow_rate(runs: Mapping[str, RunData], fig_no: str):
+def fig_flow_rate(runs: Mapping[str, RunData]):
     """Fig. 9a: the commanded release rate, the true mass's rate and the estimate's."""
     fig, axes = _figure(2, 1.45)
     run = runs['fo_ib']
@@ -474,7 +475,7 @@ def fig_flow_rate(runs: Mapping[str, RunData], fig_no: str):
     return fig
 
 
-def fig_disturbance(runs: Mapping[str, RunData], fig_no: str):
+def fig_disturbance(runs: Mapping[str, RunData]):
     """Fig. 10: x, y, z under the force steps (shaded, right axis), from 5 s before the
     first force (the take-off is Fig. 7a's)."""
     fig, axes = _figure(3)
@@ -509,7 +510,7 @@ def fig_disturbance(runs: Mapping[str, RunData], fig_no: str):
     return fig
 
 
-def fig_path(runs: Mapping[str, RunData], fig_no: str):
+def fig_path(runs: Mapping[str, RunData]):
     """Fig. 11: the path seen from above, and the altitude, against the reference."""
     fig, axes = _figure(2, 1.6, sharex=False)
     run = runs['fo_ib']
@@ -568,7 +569,7 @@ def write_figures(root: Path, flights: Flights, conditions: Sequence[str] = COND
             out.mkdir(parents=True, exist_ok=True)
             for name, (scenario, build, _) in FIGURES.items():
                 runs = {s: f.run for s, f in flights[(scenario, cond)].items()}
-                fig = build(runs, name)
+                fig = build(runs)
                 path = out / name
                 fig.savefig(path)
                 written.append(path)
