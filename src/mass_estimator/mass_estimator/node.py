@@ -18,6 +18,12 @@ Subscribes
     z = z7 (m);
     ``/quad/wrench_cmd`` (geometry_msgs/WrenchStamped, ``base_link``, 500 Hz;
     ``kalman`` only): the collective thrust U1 = force.z, N.
+    ``/quad/payload/flow`` (trajectory_msgs/JointTrajectory, the simulator's
+    event; only with ``mass_rate_from_flow``): the commanded release rate,
+    whose released mass per period is the known rate a of Eq. (33). Each
+    profile takes over at its stamp (a zero stamp: on receipt), as on the
+    plant; one that starts before the newest one, or that is malformed or
+    beyond :data:`~quad_common.limits.DEFAULT_MAX_FLOW_RATE_KG_S`, is refused.
 Publishes, every ``schedule.estimator_every_ticks`` (100 Hz), stamped t_k
     ``/quad/mass_estimate`` (geometry_msgs/InertiaStamped, ``base_link``):
     m_hat in ``inertia.m``, kg (the other fields zero);
@@ -76,6 +82,7 @@ Parameters
     the airframe mass), ``terms_max_age_s`` (s), ``lyapunov.<key>`` (the
     :class:`~mass_estimator.config.LyapunovMassParams` fields, among them
     ``lyapunov.gamma`` and ``lyapunov.known_mass_rate_kg_s``),
+    ``mass_rate_from_flow`` (bool; a from ``/quad/payload/flow``),
     ``kalman.<key>`` (the :class:`~mass_estimator.config.HoverThrustKfParams`
     fields), and the base's ``mode``, ``config_dir``, ``deadline_timeout_s``.
     Both sets are validated; a bad or unknown key ends the process with exit
@@ -95,12 +102,15 @@ import math
 import sys
 
 from geometry_msgs.msg import InertiaStamped, Vector3Stamped, WrenchStamped
+from trajectory_msgs.msg import JointTrajectory
 
 from quad_common import topics
+from quad_common.conversions import payload_flow_from_msg, received_stamp_ns
+from quad_common.limits import DEFAULT_MAX_FLOW_RATE_KG_S
 from quad_common.lockstep import InputRule, Offset
 from quad_common.node_base import TickedNode, run_node
 from quad_common.params import declare_specs, reject_unknown_overrides
-from quad_common.qos import STREAM_QOS
+from quad_common.qos import EVENT_QOS, STREAM_QOS
 
 from mass_estimator.config import MassEstimate
 from mass_estimator.conversions import (altitude_terms_from_msg, mass_estimate_msg,
@@ -148,6 +158,10 @@ class MassEstimatorNode(TickedNode):
         else:
             self.add_input('wrench', WrenchStamped, topics.WRENCH_CMD, self._parse_wrench,
                            on_accepted=self._keep_wrench)
+        if self.stage.flow is not None:
+            self.counters['flows_applied'] = 0
+            self.create_subscription(JointTrajectory, topics.PAYLOAD_FLOW, self._on_flow,
+                                     EVENT_QOS)
         self.pub_mass = self.create_output(InertiaStamped, topics.MASS_ESTIMATE)
         self.pub_status = self.create_publisher(Vector3Stamped, STATUS_TOPIC, STREAM_QOS)
         self.get_logger().info(f'{self.method} mass estimate at {1.0 / dt_s:g} Hz from '
@@ -178,6 +192,22 @@ class MassEstimatorNode(TickedNode):
                 self.throttled.warn('refused_wrench', f'{self.stage.last_refusal} '
                                     f'(stamp {command_ns} ns): not averaged')
         self._odometry.drop_before(stamp_ns)
+
+    def _on_flow(self, msg: JointTrajectory) -> None:
+        """Eq. (33)'s a: the commanded flow, from its stamp (zero: from now) on."""
+        try:
+            stamp_ns = received_stamp_ns(msg.header.stamp)
+            profile = payload_flow_from_msg(msg, DEFAULT_MAX_FLOW_RATE_KG_S)
+            start_ns = stamp_ns or self.get_clock().now().nanoseconds
+            self.stage.flow.add(start_ns, profile)
+        except ValueError as exc:          # InvalidMessage, or out of time order
+            self.reject(topics.PAYLOAD_FLOW, str(exc))
+            return
+        self.counters['flows_applied'] += 1
+        peak = max(rate for _, rate in profile)
+        self.get_logger().info(f'{self.at(start_ns)}flow of {len(profile)} point'
+                               f'{"s" * (len(profile) != 1)} (peak {peak:g} kg/s) from '
+                               f't = {start_ns * 1e-9:.3f} s: a of Eq. (33) follows it')
 
     # -- estimation ------------------------------------------------------
     def on_tick(self, tick, stamp_ns, inputs) -> None:

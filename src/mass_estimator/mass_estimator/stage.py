@@ -13,6 +13,9 @@ Time model (docs/design.md section 4, step 2)
     controller's previous due tick; none at tick 0 (m_hat then follows the
     known rate a only), and terms older than ``terms_max_age_s`` are not
     integrated (a silent controller must not make m_hat drift to a bound).
+    With ``mass_rate_from_flow``, a of each period is what the commanded
+    flows release over it (:class:`CommandedFlow`, fed by the node from
+    ``/quad/payload/flow``); the offline engine refuses the option.
     ``kalman``: the measurement matrix is the mean of U1 cos(phi) cos(theta)
     over the wrench commands stamped in [t_prev, t_k) (t_prev the previous
     estimator tick): the commands that acted while the velocity changed from
@@ -29,8 +32,12 @@ the one-row record it steps and turns a refused step into ``ValueError``.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping, NamedTuple, Optional
 
+import numpy as np
+
+from quad_common import flow
 from quad_common.config import ConfigError, Schedule, VehicleParams
 from quad_common.param_spec import ParamSpec, field_specs, from_section
 from quad_common.state import Odometry
@@ -42,6 +49,7 @@ from mass_estimator.lyapunov import LyapunovMassEstimator
 
 __all__ = [
     'AltitudeTermsSample',
+    'CommandedFlow',
     'EstimatorStage',
     'METHODS',
     'NODE_NAME',
@@ -62,6 +70,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               0.0, 1000.0),
     ParamSpec('terms_max_age_s', 0.1, 'lyapunov: altitude terms older than this are not '
               'integrated, s', 0.0, 60.0),
+    ParamSpec('mass_rate_from_flow', False, 'lyapunov: a of Eq. (33) is the mass the flow '
+              'commanded on /quad/payload/flow releases over each period (lyapunov.'
+              'known_mass_rate_kg_s must then be 0); false: the constant a'),
     *field_specs(LyapunovMassParams(), 'lyapunov'),
     *field_specs(HoverThrustKfParams(), 'kalman'),
 )
@@ -127,6 +138,54 @@ class StampedWindow:
             del self._items[stamp]
 
 
+class CommandedFlow:
+    """The flow commands the vehicle was given, as Eq. (33)'s known mass rate.
+
+    Each ``/quad/payload/flow`` profile takes over from its start time
+    (``header.stamp``, or the receipt time for a zero stamp), as it does on
+    the plant (:mod:`quad_common.flow`, the same exact integral). What the
+    flow releases over an estimator period is what the mass loses over it,
+    as long as there is payload left: the commanded rate is known, the tank
+    level is not (past empty, m_hat stops at the airframe mass bound).
+    """
+
+    def __init__(self):
+        self._profiles: list[tuple[float, np.ndarray]] = []    # (start_s, table), in order
+
+    def __len__(self) -> int:
+        return len(self._profiles)
+
+    def add(self, start_ns: int, points) -> None:
+        """Take a validated profile ((time_from_start_s, rate_kg_s), ...) from ``start_ns``.
+
+        Raises
+        ------
+        ValueError
+            It starts before the newest profile does (events take effect in
+            time order), or has more points than :data:`quad_common.flow.FLOW_CAPACITY`.
+        """
+        start_s = start_ns * 1e-9
+        if self._profiles and start_s < self._profiles[-1][0]:
+            raise ValueError(f'flow starting at {start_s:.6f} s is before the newest one, '
+                             f'from {self._profiles[-1][0]:.6f} s (out of time order)')
+        self._profiles.append((start_s, flow.flow_table(start_s, points)))
+
+    def released_kg(self, t0_ns: int, t1_ns: int) -> float:
+        """Mass the commanded flows release over [t0, t1], kg (exact; 0 with none)."""
+        t0_s, t1_s = t0_ns * 1e-9, t1_ns * 1e-9
+        profiles = self._profiles
+        while len(profiles) > 1 and profiles[1][0] <= t0_s:
+            del profiles[0]                 # superseded before this window
+        total = 0.0
+        for j, (start_s, table) in enumerate(profiles):
+            end_s = profiles[j + 1][0] if j + 1 < len(profiles) else math.inf
+            lo, hi = max(t0_s, start_s), min(t1_s, end_s)
+            if hi > lo:
+                total += (flow.table_cumulative_kg(table, 0, hi)
+                          - flow.table_cumulative_kg(table, 0, lo))
+        return total
+
+
 # -- the stage ----------------------------------------------------------------
 class EstimatorStage:
     """The input pairing and timing rules around one mass estimator.
@@ -140,11 +199,17 @@ class EstimatorStage:
     terms_max_age_s : float, s
         ``lyapunov``: terms older than this (relative to the tick) are not
         integrated.
+    mass_rate_from_flow : bool
+        ``lyapunov``: a of Eq. (33) from the commanded flows handed to
+        :attr:`flow` (:meth:`known_mass_rate_kg_s`), not the constant
+        ``lyapunov.known_mass_rate_kg_s`` (which must then be 0).
 
     Attributes
     ----------
     record : ndarray of :data:`~mass_estimator.kernel.ESTIMATOR`, one row
         What the kernels step (``BatchRun`` copies it).
+    flow : CommandedFlow or None
+        The commanded flows (``mass_rate_from_flow``), else None.
     stale_terms : int
         How many times terms were refused as too old.
     last_stale_age_s : float or None, s
@@ -155,7 +220,8 @@ class EstimatorStage:
         Why the newest of them was.
     """
 
-    def __init__(self, method: str, estimator, terms_max_age_s: float):
+    def __init__(self, method: str, estimator, terms_max_age_s: float,
+                 mass_rate_from_flow: bool = False):
         if method not in METHODS:
             raise ValueError(f'method must be one of {", ".join(METHODS)}, got {method!r}')
         expected = LyapunovMassEstimator if method == 'lyapunov' else HoverThrustKalmanFilter
@@ -174,6 +240,15 @@ class EstimatorStage:
         self._lyapunov = method == 'lyapunov'
         self._known_mass_rate_kg_s = float(estimator.params.known_mass_rate_kg_s
                                            if self._lyapunov else 0.0)
+        if mass_rate_from_flow and not self._lyapunov:
+            raise ConfigError('', 'mass_rate_from_flow', 'is a lyapunov option (the Kalman '
+                              'filter has no known rate a)')
+        if mass_rate_from_flow and self._known_mass_rate_kg_s != 0.0:
+            raise ConfigError('', 'mass_rate_from_flow', 'and lyapunov.known_mass_rate_kg_s = '
+                              f'{self._known_mass_rate_kg_s!r} are two sources of a; set one')
+        #: The commanded flows, when they are a of Eq. (33) (None: the constant a).
+        self.flow: Optional[CommandedFlow] = CommandedFlow() if mass_rate_from_flow else None
+        self._period_ns = round(estimator.dt_s * 1e9)
         self._warm()
 
     def _warm(self) -> None:
@@ -267,14 +342,14 @@ class EstimatorStage:
         """
         position, quaternion, velocity, _ = odometry
         if self._lyapunov:
+            a = self.known_mass_rate_kg_s(stamp_ns)
             if altitude_terms is None:
                 out = kernel.lyapunov_step(self.record, 0, stamp_ns, position[2], False, 0,
-                                           0.0, 0.0, self._known_mass_rate_kg_s)
+                                           0.0, 0.0, a)
             else:
                 terms_ns, z8_m_s, bracket_z_m_s2, _ = altitude_terms
                 out = kernel.lyapunov_step(self.record, 0, stamp_ns, position[2], True,
-                                           terms_ns, z8_m_s, bracket_z_m_s2,
-                                           self._known_mass_rate_kg_s)
+                                           terms_ns, z8_m_s, bracket_z_m_s2, a)
             if out[5] >= 0:
                 self.stale_terms += 1
                 self.last_stale_age_s = out[5] * 1e-9
@@ -284,6 +359,19 @@ class EstimatorStage:
             out = kernel.kalman_step(self.record, 0, stamp_ns, position[2], *quaternion,
                                      *velocity)
         return kernel.checked_estimate(out)
+
+    def known_mass_rate_kg_s(self, stamp_ns: int) -> float:
+        """a of Eq. (33) for the period ending at ``stamp_ns``, kg/s.
+
+        The constant ``lyapunov.known_mass_rate_kg_s``, or with
+        ``mass_rate_from_flow`` minus the mass the commanded flows release
+        over [t_k - dt, t_k], divided by dt: the Euler step of Eq. (34) then
+        takes off exactly what the plant lost over the period since the
+        previous estimate.
+        """
+        if self.flow is None:
+            return self._known_mass_rate_kg_s
+        return -self.flow.released_kg(stamp_ns - self._period_ns, stamp_ns) / self.estimator.dt_s
 
 
 # -- building -------------------------------------------------------------------
@@ -333,4 +421,8 @@ def build_estimator_stage(values: Mapping[str, Any], vehicle: VehicleParams,
     else:
         estimator = HoverThrustKalmanFilter.from_vehicle(vehicle, kalman_params,
                                                          initial_mass_kg, dt_s)
-    return EstimatorStage(values['method'], estimator, terms_max_age_s)
+    try:
+        return EstimatorStage(values['method'], estimator, terms_max_age_s,
+                              values['mass_rate_from_flow'])
+    except ConfigError as exc:
+        raise ConfigError(source, exc.key, exc.problem) from exc

@@ -16,11 +16,12 @@ import pytest
 from geometry_msgs.msg import (InertiaStamped, PoseStamped, QuaternionStamped, Vector3Stamped,
                                WrenchStamped)
 from nav_msgs.msg import Odometry
+from trajectory_msgs.msg import JointTrajectory
 
 from quad_common import topics
 from quad_common.config import load_schedule, load_vehicle
-from quad_common.conversions import (mass_from_msg, odometry_msg, stamp_to_ns,
-                                     vector3_from_msg, wrench_command_msg)
+from quad_common.conversions import (mass_from_msg, odometry_msg, payload_flow_msg,
+                                     stamp_to_ns, vector3_from_msg, wrench_command_msg)
 from quad_common.node_base import SUMMARY_MARKER
 from quad_common.qos import EVENT_QOS, STREAM_QOS
 from quad_common.rotations import euler_to_quaternion
@@ -175,26 +176,31 @@ def check_chain_outputs(harness, ticks):
     return masses
 
 
-def test_lyapunov_chain_integrates_the_previous_controller_terms(lease, harness, tmp_path):
-    """m_hat_k = m_hat_(k-5) + dt gamma z8 B_z of the controller's tick k-5 (Eq. 34)."""
-    estimator, controller = start_chain(lease, tmp_path, 'lyapunov')
-    ticks = range(201)
+def fly_lyapunov_chain(harness, estimator, controller, ticks, before_ticks=lambda: None):
+    """Reference 0.2 m above a vehicle that stays at 1 m: it "sinks below its reference",
+    the thrust was too small, and m_hat must grow. ``before_ticks`` publishes what else
+    the run needs once everything is matched. Returns the estimates and terms by stamp."""
     try:
         assert harness.wait_matched(2, 0, ['mass', 'thrust', 'attitude', 'terms'],
                                     links=[(topics.MASS_ESTIMATE, 2),
                                            (topics.POSITION_CTRL_ALTITUDE_TERMS, 2)]), \
             estimator.log() + controller.log()
-        # Reference 0.2 m above a vehicle that stays at 1 m: it "sinks below its
-        # reference", the thrust was too small, and m_hat must grow.
         harness.pub_pose.publish(pose_msg(0, (0.0, 0.0, 1.2)))
+        before_ticks()
         harness.settle(0.3)
         assert harness.run_lockstep(ticks, lambda k: level_odom(t(k), 1.0, 0.0)), \
             estimator.log() + controller.log()
         harness.settle(0.3)
     finally:
         stop_all(estimator, controller)
-    masses = check_chain_outputs(harness, ticks)
-    terms = harness.by_stamp('terms')
+    return check_chain_outputs(harness, ticks), harness.by_stamp('terms')
+
+
+def test_lyapunov_chain_integrates_the_previous_controller_terms(lease, harness, tmp_path):
+    """m_hat_k = m_hat_(k-5) + dt gamma z8 B_z of the controller's tick k-5 (Eq. 34)."""
+    estimator, controller = start_chain(lease, tmp_path, 'lyapunov')
+    ticks = range(201)
+    masses, terms = fly_lyapunov_chain(harness, estimator, controller, ticks)
     assert sorted(terms) == [t(k) for k in ticks if k % POSITION_EVERY == 0]
     gamma = LyapunovMassParams().gamma
     assert masses[0] == VEHICLE.airframe_mass_kg   # tick 0: no controller terms yet
@@ -209,6 +215,42 @@ def test_lyapunov_chain_integrates_the_previous_controller_terms(lease, harness,
     assert statuses[-1].rate_kg_s > 0.0
     for node in (estimator, controller):
         assert summary_of(node)['missed_deadlines'] == 0
+
+
+def flow_msg(stamp_ns, rate_kg_s, joint=topics.PAYLOAD_FLOW_JOINT):
+    msg = payload_flow_msg(stamp_ns, [(0.0, rate_kg_s)])
+    msg.joint_names = [joint]
+    return msg
+
+
+def test_lyapunov_chain_with_a_from_the_commanded_flow(lease, harness, tmp_path):
+    """mass_rate_from_flow: m_hat_k = m_hat_(k-5) + dt gamma z8 B_z - (what the flow
+    released over the period) (Eq. 33-34); a malformed flow is refused, counted, unused."""
+    estimator = start_node(lease, 'mass_estimator', 'mass_estimator_node', tmp_path,
+                           params={'method': 'lyapunov', 'mass_rate_from_flow': True,
+                                   'initial_mass_kg': 20.0})
+    controller = start_node(lease, 'ib_position_controller', 'position_controller_node',
+                            tmp_path)
+    pub_flow = harness.node.create_publisher(JointTrajectory, topics.PAYLOAD_FLOW, EVENT_QOS)
+    rate_kg_s, flow_start_ns = 0.5, t(50)
+
+    def send_flows():
+        assert harness.spin_until(lambda: pub_flow.get_subscription_count() >= 1, 10.0)
+        pub_flow.publish(flow_msg(flow_start_ns, rate_kg_s, joint='nozzle'))   # refused
+        pub_flow.publish(flow_msg(flow_start_ns, rate_kg_s))
+    masses, terms = fly_lyapunov_chain(harness, estimator, controller, range(201), send_flows)
+    gamma = LyapunovMassParams().gamma
+    assert masses[0] == 20.0
+    for i, k in enumerate(range(ESTIMATOR_EVERY, 201, ESTIMATOR_EVERY)):
+        z8, bracket, _ = vector3_from_msg(terms[t(k - POSITION_EVERY)], (topics.WORLD_FRAME,))
+        released = rate_kg_s * max(0, t(k) - max(t(k - ESTIMATOR_EVERY), flow_start_ns)) * 1e-9
+        expected = masses[i] + ESTIMATOR_DT_S * gamma * z8 * bracket - released
+        assert masses[i + 1] == pytest.approx(expected, abs=1e-9), k
+    summary = summary_of(estimator)
+    assert summary['flows_applied'] == 1
+    assert summary['rejected_messages'] == 1
+    assert 'rejected message on /quad/payload/flow: joint_names' in estimator.log()
+    assert summary['missed_deadlines'] == 0
 
 
 def test_kalman_chain_moves_toward_the_mass_implied_by_thrust_and_acceleration(

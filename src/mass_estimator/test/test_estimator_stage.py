@@ -45,7 +45,7 @@ def odometry(z=1.0, vz=0.0, roll=0.0, pitch=0.0):
 def test_parameters_are_the_nodes():
     names = [spec.name for spec in PARAMETERS]
     assert NODE_NAME == 'mass_estimator'
-    assert names == (['method', 'initial_mass_kg', 'terms_max_age_s']
+    assert names == (['method', 'initial_mass_kg', 'terms_max_age_s', 'mass_rate_from_flow']
                      + [f'lyapunov.{k}' for k in to_mapping(LyapunovMassParams())]
                      + [f'kalman.{k}' for k in to_mapping(HoverThrustKfParams())])
     specs = {spec.name: spec for spec in PARAMETERS}
@@ -60,6 +60,10 @@ def test_parameters_are_the_nodes():
     ({'kalman.accel_noise_std_m_s2': 0.0}, 'kalman.accel_noise_std_m_s2', '0.0'),
     ({'initial_mass_kg': 30.0}, 'initial_mass_kg', '[9.0, 25.0]'),
     ({'terms_max_age_s': 0.001}, 'terms_max_age_s', 'position controller period'),
+    ({'method': 'kalman', 'mass_rate_from_flow': True}, 'mass_rate_from_flow',
+     'lyapunov option'),
+    ({'mass_rate_from_flow': True, 'lyapunov.known_mass_rate_kg_s': -0.1},
+     'mass_rate_from_flow', 'two sources of a'),
 ])
 def test_bad_parameter_values_raise_naming_the_parameter(overrides, name, detail):
     with pytest.raises(ConfigError) as info:
@@ -205,3 +209,60 @@ def test_the_node_s_window_hands_over_only_what_is_before_the_tick():
     assert window.get(0) is None
     assert window.take_before(30) == [(10, 'w10'), (20, 'w20')]
     assert len(window) == 1 and window.get(30) == 'w30'   # waits for the next tick
+
+
+# -- Eq. (33): a from the commanded flows --------------------------------------
+def _released_by_quadrature(points, start_s, t_s):
+    """The release of a piecewise-linear rate up to t_s by adaptive quadrature
+    (independent of the closed form under test)."""
+    from scipy.integrate import quad
+    times = [start_s + tau for tau, _ in points]
+    rates = [r for _, r in points]
+
+    def rate(time_s):
+        if time_s < times[0]:
+            return 0.0
+        if time_s >= times[-1]:
+            return rates[-1]
+        return float(np.interp(time_s, times, rates))
+    if t_s <= times[0]:
+        return 0.0
+    return quad(rate, times[0], t_s, points=[x for x in times if x < t_s], limit=200)[0]
+
+
+def test_with_a_from_the_flow_m_hat_loses_exactly_what_the_profile_releases():
+    """No controller terms: Eq. (34) is m_hat_dot = a, so m_hat = m0 - C(t) at every tick."""
+    points = [(0.0, 0.0), (30.0, 0.2), (60.0, 0.3), (90.0, 0.0)]     # 15 kg in all
+    stage = make_stage(mass_rate_from_flow=True, initial_mass_kg=25.0)
+    stage.flow.add(int(10e9), points)
+    worst = 0.0
+    for k in range(0, round(105.0 / SCHEDULE.tick_period_s) + 1, EVERY):
+        estimate = stage.step(t(k), odometry(), None)
+        expected = 25.0 - _released_by_quadrature(points, 10.0, t(k) * 1e-9)
+        worst = max(worst, abs(estimate.mass_kg - expected))
+    assert worst < 1e-9
+    assert estimate.mass_kg == pytest.approx(10.0, abs=1e-9)
+
+
+def test_a_later_flow_takes_over_at_its_stamp_and_a_is_zero_without_flows():
+    stage = make_stage(mass_rate_from_flow=True, initial_mass_kg=20.0)
+    assert stage.known_mass_rate_kg_s(t(1000)) == 0.0
+    stage.flow.add(int(2e9), [(0.0, 0.5)])
+    stage.flow.add(int(4e9) + 5_000_000, [(0.0, 0.0)])     # stop mid-period
+    for k in range(0, round(6.0 / SCHEDULE.tick_period_s) + 1, EVERY):
+        estimate = stage.step(t(k), odometry(), None)
+    assert estimate.mass_kg == pytest.approx(20.0 - 0.5 * 2.005, abs=1e-12)
+    assert len(stage.flow) == 1           # the superseded profile is gone
+    with pytest.raises(ValueError, match='out of time order'):
+        stage.flow.add(int(3e9), [(0.0, 0.1)])
+
+
+def test_with_controller_terms_the_flow_rate_adds_to_the_gradient_term():
+    """m_hat_dot = a + gamma z8 B_z (Eq. 34): one step with both."""
+    stage = make_stage(mass_rate_from_flow=True, initial_mass_kg=20.0)
+    stage.flow.add(0, [(0.0, 0.3)])
+    stage.step(t(0), odometry(), None)
+    terms = AltitudeTermsSample(t(0), 0.2, G, 0.0)
+    estimate = stage.step(t(EVERY), odometry(), terms)
+    gamma = LyapunovMassParams().gamma
+    assert estimate.mass_kg == pytest.approx(20.0 + (-0.3 + gamma * 0.2 * G) * DT_S, abs=1e-12)

@@ -431,12 +431,20 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
         # Realtime too: the vehicle's clock starts when every node is up.
         'start_barrier.realtime': mode == 'realtime', **fast}))
     set_file = ('--ros-args', '--params-file', str(params_path or params_file(controller_set)))
+    # Eq. (33)'s a from the commanded flows: the estimator listens to the player too.
+    knows_flow = controller_set == 'fo_ib' and scenario.known_mass_rate == 'flow'
+    flow_link = knows_flow and bool(scenario.program.flows)
     if controller_set == 'fo_ib':
+        estimator_params = {**common, 'method': estimator,
+                            **_ready_params(wires['mass_estimator']),
+                            **fuzzer_publishers('mass_estimator', fuzzer), **slow}
+        if knows_flow:
+            estimator_params['mass_rate_from_flow'] = True
+        if flow_link:
+            estimator_params['start_barrier.publishers'] = [
+                *estimator_params.get('start_barrier.publishers', ()), f'{topics.PAYLOAD_FLOW}=1']
         plans.append(NodePlan('mass_estimator', 'mass_estimator', 'mass_estimator_node',
-                              params={**common, 'method': estimator,
-                                      **_ready_params(wires['mass_estimator']),
-                                      **fuzzer_publishers('mass_estimator', fuzzer), **slow},
-                              args=set_file))
+                              params=estimator_params, args=set_file))
     position_params = {**common, **_ready_params(wires['position_controller']),
                        **fuzzer_publishers('position_controller', fuzzer), **slow}
     if controller_set == 'pid':
@@ -451,9 +459,12 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
                                   # Failsafe hover thrust until (pid: without) an m_hat.
                                   'nominal_mass_kg': scenario.initial_mass_kg, **fast},
                           args=set_file))
+    player_params = {**common, 'scenario': scenario.source,
+                     'min_subscribers': 2}     # the receiver and the recorder
+    if flow_link:
+        player_params['subscribers'] = [f'{topics.PAYLOAD_FLOW}=3']   # and the estimator
     plans.append(NodePlan('scenario_player', 'quad_sim', 'scenario_player',
-                          params={**common, 'scenario': scenario.source,
-                                  'min_subscribers': 2}))   # the receiver and the recorder
+                          params=player_params))
     return plans
 
 

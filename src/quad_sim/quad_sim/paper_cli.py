@@ -4,7 +4,8 @@
 
 For each of :data:`quad_sim.analysis.paper.SCENARIOS` and each conditions
 (``ideal``, ``realistic``) it runs ``run_scenario SCENARIO --compare
---conditions C`` (lockstep, every node its own process, recorded; the
+--conditions C`` (``spraying_known_rate``, which only the proposed set can
+fly, without ``--compare``; lockstep, every node its own process, recorded; the
 command's own output goes to ``DIR/logs/``), then reads the bags and writes
 ``DIR/fig*.png`` (``ideal``), ``DIR/realistic/fig*.png`` and ``DIR/paper.md``
 (:mod:`quad_sim.analysis.paper`). ``--reuse`` keeps the runs whose reports
@@ -38,10 +39,14 @@ def _clock(seconds: float) -> str:
 
 
 def fly(out: Path, scenario: str, conditions: str, log: Path) -> int:
-    """``run_scenario SCENARIO --compare`` into ``flight_dir``; its exit status."""
-    command = [str(find_executable('quad_sim', 'run_scenario')), scenario, '--compare',
+    """``run_scenario SCENARIO --compare`` into ``flight_dir`` (a scenario flown by one set:
+    ``run_scenario SCENARIO`` into its directory there); its exit status."""
+    target = paper.flight_dir(out, scenario, conditions)
+    sets = paper.sets_of(scenario)
+    command = [str(find_executable('quad_sim', 'run_scenario')), scenario,
+               *(('--compare',) if len(sets) > 1 else ()),
                '--conditions', conditions, '--no-fail-on-criteria',
-               '--out', str(paper.flight_dir(out, scenario, conditions))]
+               '--out', str(target if len(sets) > 1 else target / sets[0])]
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, 'w', encoding='utf-8') as stream:
         stream.write('$ ' + ' '.join(command) + '\n')
@@ -52,7 +57,7 @@ def fly(out: Path, scenario: str, conditions: str, log: Path) -> int:
 
 def _flown(out: Path, scenario: str, conditions: str) -> bool:
     d = paper.flight_dir(out, scenario, conditions)
-    return all((d / s / 'report.json').is_file() for s in paper.SETS)
+    return all((d / s / 'report.json').is_file() for s in paper.sets_of(scenario))
 
 
 def run(out: Path, scenarios: Sequence[str], conditions: Sequence[str], reuse: bool,
@@ -66,7 +71,7 @@ def run(out: Path, scenarios: Sequence[str], conditions: Sequence[str], reuse: b
         if reuse and _flown(out, scenario, cond):
             stream.write(f'{head}: kept (--reuse)\n')
             continue
-        stream.write(f'{head}: flying fo_ib and pid ...')
+        stream.write(f'{head}: flying {" and ".join(paper.sets_of(scenario))} ...')
         stream.flush()
         t0 = time.monotonic()
         log = out / 'logs' / f'{scenario}-{cond}.log'
@@ -80,8 +85,8 @@ def run(out: Path, scenarios: Sequence[str], conditions: Sequence[str], reuse: b
     flights = paper.load_flights(out, scenarios, conditions)
     written = paper.write_figures(out, flights, conditions)
     total = time.monotonic() - start
-    flown = (f'Flown by `make paper` (`make_paper --out {out}`): {len(jobs)} `run_scenario '
-             f'--compare` runs, {2 * len(jobs)} flights.')
+    flown = (f'Flown by `make paper` (`make_paper --out {out}`): {len(jobs)} `run_scenario` '
+             f'runs, {sum(len(paper.sets_of(s)) for s, _ in jobs)} flights.')
     (out / 'paper.md').write_text(paper.paper_markdown(flights, conditions, flown),
                                   encoding='utf-8')
     stream.write(f'wrote {len(written)} figures and {out / "paper.md"} in {_clock(total)} '

@@ -21,6 +21,11 @@ A scenario file ``config/scenarios/<name>.yaml`` has one top-level key,
   min_n, max_n}}`` (one force per axis in sequence, applied for ``hold_s``
   then removed, magnitude uniform in [min_n, max_n] with a random sign from
   ``seed``), or an explicit list ``[{t_s, force_n: [fx, fy, fz]}, ...]``;
+- ``known_mass_rate`` (optional): where the mass estimator takes Eq. (33)'s
+  known rate a from: ``zero`` (the default: its parameter, 0 in every
+  shipped set) or ``flow`` (the flows commanded on ``/quad/payload/flow``:
+  ``run_scenario`` sets the estimator's ``mass_rate_from_flow``; the offline
+  engine refuses it);
 - ``pass_criteria``: thresholds the report checks (see ``report.py``).
 
 :func:`load_scenario` validates everything and raises
@@ -42,7 +47,10 @@ from quad_common.config import ConfigError, VehicleParams, config_dir, load_yaml
 
 CONTROLLER_SETS = ('fo_ib', 'pid')
 SCENARIO_KEYS = {'description', 'controller', 'duration_s', 'seed', 'initial_payload_kg',
-                 'setpoints', 'path', 'airdrops', 'flow', 'disturbances', 'pass_criteria'}
+                 'setpoints', 'path', 'airdrops', 'flow', 'disturbances', 'known_mass_rate',
+                 'pass_criteria'}
+#: Sources of the mass estimator's known rate a (Eq. 33), the ``known_mass_rate`` key.
+KNOWN_MASS_RATES = ('zero', 'flow')
 PASS_CRITERIA_KEYS = {'final_position_error_m', 'max_altitude_deviation_after_mass_change_m',
                       'mass_estimate_error_ratio', 'path_rms_error_m', 'max_missed_deadlines'}
 
@@ -122,6 +130,7 @@ class Scenario:
     initial_payload_kg: float
     program: Program
     pass_criteria: Mapping[str, float] = field(default_factory=dict)
+    known_mass_rate: str = 'zero'      # one of KNOWN_MASS_RATES
 
     @property
     def initial_mass_kg(self) -> float:
@@ -320,13 +329,18 @@ def load_scenario(name: str, vehicle: VehicleParams) -> Scenario:
         pc.check_keys(PASS_CRITERIA_KEYS)
         criteria = {k: pc.number(k, minimum=0.0) for k in pc.data}
 
+    known_mass_rate = r.raw('known_mass_rate', 'zero')
+    if known_mass_rate not in KNOWN_MASS_RATES:
+        raise ConfigError(source, r.key('known_mass_rate'), f'is {known_mass_rate!r}; must '
+                          f'be one of {", ".join(KNOWN_MASS_RATES)}')
     _check_payload(source, r, payload, drops)
     scenario = Scenario(path.stem, source, str(r.raw('description', '')), controller,
                         duration_s, seed, payload, Program(
                             tuple(sorted(setpoints, key=lambda s: s.t_s)),
                             tuple(sorted(drops, key=lambda d: d.t_s)),
                             tuple(sorted(flows, key=lambda f: f.t_s)),
-                            tuple(sorted(forces, key=lambda f: f.t_s))), criteria)
+                            tuple(sorted(forces, key=lambda f: f.t_s))), criteria,
+                        known_mass_rate)
     return _with_takeoff_mass(scenario, vehicle)
 
 

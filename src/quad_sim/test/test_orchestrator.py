@@ -192,6 +192,24 @@ def test_the_simulator_gets_the_conditions_a_file_as_an_absolute_path(tmp_path, 
     monkeypatch.chdir(tmp_path)
     assert sim_params('mine.yaml') == (str(path), 'conditions=mine')
 
+def test_a_known_flow_rate_wires_the_estimator_to_the_player(tmp_path):
+    """``known_mass_rate: flow``: the estimator takes /quad/payload/flow, waits for its
+    publisher before it reports ready, and the player waits for it as a third subscriber."""
+    def plans_of(name, controller_set):
+        plans = orchestrator.plan_run(load_scenario(name, VEHICLE), controller_set, 'lockstep',
+                                      1.0, tmp_path / 'bag', 'lyapunov')
+        return {p.name: p.params for p in plans}
+    known = plans_of('spraying_known_rate', 'fo_ib')
+    assert known['mass_estimator']['mass_rate_from_flow'] is True
+    assert f'{topics.PAYLOAD_FLOW}=1' in known['mass_estimator']['start_barrier.publishers']
+    assert known['scenario_player']['subscribers'] == [f'{topics.PAYLOAD_FLOW}=3']
+    plain = plans_of('spraying', 'fo_ib')
+    assert 'mass_rate_from_flow' not in plain['mass_estimator']
+    assert 'subscribers' not in plain['scenario_player']
+    pid = plans_of('spraying_known_rate', 'pid')          # no estimator: nothing changes
+    assert 'mass_estimator' not in pid and 'subscribers' not in pid['scenario_player']
+
+
 def test_report_and_directory_name_the_conditions(synthetic, tmp_path, monkeypatch, capsys):
     scenario, flown = synthetic
     monkeypatch.chdir(tmp_path)

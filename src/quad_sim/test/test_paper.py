@@ -128,6 +128,30 @@ def test_drop_residuals_average_the_second_before_the_next_drop():
     assert residuals == pytest.approx([0.004, 0.02], abs=1e-4)
 
 
+def test_mass_tracking_is_over_the_flow_with_the_true_mass_interpolated():
+    """m = 25 - 0.5 (t - 4) from t = 4 s, sampled at 50 Hz; m̂ at 100 Hz is m plus an
+    error of 0.2 kg before the flow (not counted) and 0.01 (t - 4) kg after it: RMS over
+    [4, 12] s is 0.08 / sqrt(3) kg, max 0.08 kg."""
+    from quad_sim.plant.payload import FlowProfile
+    t_true = np.arange(0.0, 12.0 + 1e-9, 0.02)
+    t_est = np.arange(0.0, 12.0 + 1e-9, 0.01)
+
+    def mass(t):
+        return 25.0 - 0.5 * np.clip(t - 4.0, 0.0, None)
+    est = mass(t_est) + np.where(t_est < 4.0, 0.2, 0.01 * (t_est - 4.0))
+    run = _run(true_mass=Series(t_true, mass(t_true)))
+    run = replace(run, signals=replace(run.signals, mass_estimate=Series(t_est, est),
+                                       flows=(FlowProfile.constant(4.0, 0.5),)))
+    rms, worst = paper.mass_tracking(run)
+    assert worst == pytest.approx(0.08, abs=1e-12)
+    # The mean of a sampled ramp's square: sum (0.01 k h)^2 / (n + 1), h = 0.01 s, n = 800.
+    n = 800
+    expected = math.sqrt(sum((1e-4 * k) ** 2 for k in range(n + 1)) / (n + 1))
+    assert rms == pytest.approx(expected, rel=1e-9)
+    assert rms == pytest.approx(0.08 / math.sqrt(3), rel=2e-3)
+    assert paper.mass_tracking(_run(true_mass=Series(t_true, mass(t_true)))) is None
+
+
 def test_every_figure_comes_from_a_flown_scenario_that_is_shipped():
     assert {scenario for scenario, _, _ in paper.FIGURES.values()} <= set(paper.SCENARIOS)
     assert set(paper.SCENARIOS) <= set(available_scenarios())
@@ -158,7 +182,8 @@ def paper_root(tmp_path_factory):
         made[name] = (d, json.dumps(report_bag(d / 'bag', d, figures=False)))
     for s in paper.SCENARIOS:
         for cond in paper.CONDITIONS:
-            for name, (source, report) in made.items():
+            for name in paper.sets_of(s):
+                source, report = made[name]
                 d = paper.flight_dir(root, s, cond) / name
                 d.mkdir(parents=True)
                 (d / 'bag').symlink_to(source / 'bag')
@@ -213,7 +238,7 @@ def test_a_corrupt_bag_is_one_clear_error_line(paper_root, tmp_path, capsys):
     """A tree whose first bag is garbage: exit 1, the message names the file, no traceback."""
     for s in paper.SCENARIOS:
         for cond in paper.CONDITIONS:
-            for name in paper.SETS:
+            for name in paper.sets_of(s):
                 d = paper.flight_dir(tmp_path, s, cond) / name
                 d.mkdir(parents=True)
                 source = paper.flight_dir(paper_root, s, cond) / name

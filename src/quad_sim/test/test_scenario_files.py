@@ -44,3 +44,19 @@ def test_airdrop_20kg_is_airdrop_from_20_kg_and_meets_its_criteria():
     assert len(result.mass_changes) == 4
     # Inside the bounds an overshoot can show: m_hat reaches the 25 kg bound at take-off.
     assert result.mass_estimate.from_start.peak_overshoot_kg == pytest.approx(5.0, abs=1e-6)
+
+
+def test_spraying_known_rate_is_spraying_with_the_flow_told_to_the_estimator(tmp_path):
+    from quad_common.config import ConfigError
+    plain = load_scenario('spraying', VEHICLE)
+    known = load_scenario('spraying_known_rate', VEHICLE)
+    assert (plain.known_mass_rate, known.known_mass_rate) == ('zero', 'flow')
+    assert known.program == plain.program
+    assert known.initial_payload_kg == plain.initial_payload_kg
+    assert known.duration_s == plain.duration_s and known.pass_criteria == plain.pass_criteria
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('scenario:\n  duration_s: 1.0\n  known_mass_rate: sensor\n'
+                   '  setpoints:\n    - {t_s: 0.0, position_m: [0.0, 0.0, 1.0]}\n')
+    with pytest.raises(ConfigError, match="known_mass_rate: is 'sensor'; must be one of zero, "
+                       'flow'):
+        load_scenario(str(bad), VEHICLE)

@@ -37,15 +37,20 @@ from quad_sim.analysis.report import RunData, load_run
 
 #: Fig. 10's scenario: the paper's "within 0.7 m" read as 0.7 m/s^2 (its YAML says why).
 DISTURBANCE = 'disturbance_paper'
+#: Fig. 9 again with Eq. (33)'s known rate a: the estimator told the commanded flow.
+KNOWN_RATE = 'spraying_known_rate'
 #: The scenarios ``make paper`` flies, in flying order (cheap ones first).
-SCENARIOS = ('constant_mass', 'heading', 'airdrop', 'spraying', DISTURBANCE, 'rectangle',
-             'spiral')
+SCENARIOS = ('constant_mass', 'heading', 'airdrop', 'spraying', KNOWN_RATE, DISTURBANCE,
+             'rectangle', 'spiral')
 #: ``ideal``: the paper's assumptions; ``realistic``: estimated state, rotor lag, mismatch.
 CONDITIONS = ('ideal', 'realistic')
 #: The compared controller sets, proposed first (quad_sim.scenario.CONTROLLER_SETS).
 SETS = ('fo_ib', 'pid')
-LABELS = {'fo_ib': 'FOPI/FOPD + IB (proposed)', 'pid': 'PID'}
-COLORS = {'fo_ib': 'tab:blue', 'pid': 'tab:red'}
+#: The proposed set flying KNOWN_RATE, drawn beside the sets on Fig. 9.
+KNOWN_A = 'fo_ib, a known'
+LABELS = {'fo_ib': 'FOPI/FOPD + IB (proposed)', 'pid': 'PID',
+          KNOWN_A: 'proposed, a = commanded flow (Eq. 33)'}
+COLORS = {'fo_ib': 'tab:blue', 'pid': 'tab:red', KNOWN_A: 'tab:green'}
 #: Attitude band of the Fig. 7b settling figure: |angle| within it from then on, deg.
 ATTITUDE_BAND_DEG = 0.5
 #: A yaw setpoint change larger than this is a step (heading scenario), rad.
@@ -84,6 +89,12 @@ class Flight:
 Flights = Mapping[tuple[str, str], Mapping[str, Flight]]
 
 
+def sets_of(scenario: str) -> tuple[str, ...]:
+    """The controller sets ``make paper`` flies ``scenario`` with (KNOWN_RATE: the
+    proposed only; the PID has no estimator to tell)."""
+    return ('fo_ib',) if scenario == KNOWN_RATE else SETS
+
+
 def flight_dir(root: Path, scenario: str, conditions: str) -> Path:
     """Where ``run_scenario SCENARIO --compare`` writes its sets' directories."""
     return Path(root) / 'flights' / f'{scenario}-{conditions}'
@@ -99,7 +110,7 @@ def load_flights(root: Path, scenarios: Sequence[str] = SCENARIOS,
     for scenario in scenarios:
         for cond in conditions:
             runs = {}
-            for name in SETS:
+            for name in sets_of(scenario):
                 d = flight_dir(root, scenario, cond) / name
                 report = d / 'report.json'
                 if not report.is_file():
@@ -202,6 +213,21 @@ class Claim:
     rule: str
     measured: Mapping[str, str]     # conditions -> our numbers, as text
     holds: Mapping[str, bool]       # conditions -> the rule's answer
+
+
+def mass_tracking(run: RunData) -> Optional[tuple[float, float]]:
+    """(RMS, max) of |m̂ - m| from the first flow's start to the run's end, kg; None
+    without an estimate or a flow. m is the true mass interpolated at each estimate's stamp
+    (a flow changes it smoothly)."""
+    est, true = run.signals.mass_estimate, run.signals.true_mass
+    starts = [f.start_time_s for f in run.signals.flows]
+    if est is None or true is None or not starts:
+        return None
+    late = est.t_s >= min(starts)
+    if not late.any():
+        return None
+    error = np.abs(est.values[late] - np.interp(est.t_s[late], true.t_s, true.values))
+    return float(np.sqrt(np.mean(error ** 2))), float(np.max(error))
 
 
 def _fmt(value: Optional[float], spec: str, unit: str = '', none: str = 'never') -> str:
@@ -443,7 +469,8 @@ def fig_altitude(runs: Mapping[str, RunData]):
 
 
 def fig_flow_rate(runs: Mapping[str, RunData]):
-    """Fig. 9a: the commanded release rate, the true mass's rate and the estimate's."""
+    """Fig. 9a: the commanded release rate and the estimate's rate, the mass and m̂ (and,
+    when flown, the same for the estimator told the flow as Eq. 33's a)."""
     fig, axes = _figure(2, 1.45)
     run = runs['fo_ib']
     t = run.signals.position.t_s
@@ -451,24 +478,28 @@ def fig_flow_rate(runs: Mapping[str, RunData]):
     for flow in run.signals.flows:
         rate += np.array([flow.rate_kg_s(x) for x in t])
     axes[0].plot(t, rate, color='black', label='release rate (commanded)')
-    est = run.signals.mass_estimate
+    m = run.signals.true_mass
+    axes[1].plot(m.t_s, m.values, color='black', label='mass $m$')
     # The mean rate of m̂ over the trailing 4 s, of its 1 s means (m̂ under `realistic`
     # jitters by tenths of a kilogram from tick to tick), from the flow's start (the
     # take-off's m̂ transient, kilograms in a tenth of a second, would set the scale).
     window_s = 4.0
-    smooth = metrics.trailing_mean(est.t_s, est.values, 1.0)
-    released = (np.interp(est.t_s - window_s, est.t_s, smooth) - smooth) / window_s
-    late = est.t_s >= min((f.start_time_s for f in run.signals.flows), default=0.0)
-    axes[0].plot(est.t_s[late], released[late], color=COLORS['fo_ib'], linewidth=0.8,
-                 label=f'$-d\\hat{{m}}/dt$ (proposed, {window_s:g} s mean)')
+    for name in ('fo_ib', KNOWN_A):
+        if name not in runs:
+            continue
+        est = runs[name].signals.mass_estimate
+        smooth = metrics.trailing_mean(est.t_s, est.values, 1.0)
+        released = (np.interp(est.t_s - window_s, est.t_s, smooth) - smooth) / window_s
+        late = est.t_s >= min((f.start_time_s for f in run.signals.flows), default=0.0)
+        which = 'proposed' if name == 'fo_ib' else 'a known'
+        axes[0].plot(est.t_s[late], released[late], color=COLORS[name], linewidth=0.8,
+                     label=f'$-d\\hat{{m}}/dt$ ({which}, {window_s:g} s mean)')
+        axes[1].plot(est.t_s, est.values, color=COLORS[name], linewidth=0.8,
+                     label=f'$\\hat{{m}}$ ({which})')
     peak = float(np.max(rate)) or 1.0
     axes[0].set_ylim(-0.25 * peak, 1.45 * peak)
     axes[0].set_ylabel('flow (kg/s)')
     axes[0].legend(loc='upper right')
-    m = run.signals.true_mass
-    axes[1].plot(m.t_s, m.values, color='black', label='mass $m$')
-    axes[1].plot(est.t_s, est.values, color=COLORS['fo_ib'], linewidth=0.8,
-                 label='$\\hat{m}$ (proposed)')
     axes[1].set_ylabel('mass (kg)')
     axes[1].legend(loc='upper right')
     axes[-1].set_xlabel('time (s)')
@@ -569,6 +600,8 @@ def write_figures(root: Path, flights: Flights, conditions: Sequence[str] = COND
             out.mkdir(parents=True, exist_ok=True)
             for name, (scenario, build, _) in FIGURES.items():
                 runs = {s: f.run for s, f in flights[(scenario, cond)].items()}
+                if scenario == 'spraying' and (KNOWN_RATE, cond) in flights:
+                    runs[KNOWN_A] = flights[(KNOWN_RATE, cond)]['fo_ib'].run
                 fig = build(runs)
                 path = out / name
                 fig.savefig(path)
@@ -617,8 +650,11 @@ ERRATA = (
      '9-25 kg.',
      'Used as given under `ideal`; `realistic` scales it, and the campaigns sample it.'),
     ('Eq. 33\'s known mass rate a is not given for any scenario.',
-     'a = 0 in every scenario (the estimator\'s known_mass_rate_kg_s): the estimator is '
-     'not told the flow, which is the harder case.'),
+     'a = 0 (the estimator\'s lyapunov.known_mass_rate_kg_s) in every scenario but '
+     f'`{KNOWN_RATE}`: there the estimator takes the flow commanded on /quad/payload/flow as '
+     'a (its mass_rate_from_flow), the mass that flow releases over each period. Fig. 9 and '
+     'its table compare it with a = 0. The estimator knows the commanded rate, not the tank: '
+     'past empty, m̂ stops at the airframe mass.'),
 )
 
 
@@ -651,16 +687,28 @@ def _numbers_tables(flights: Flights, conditions: Sequence[str]) -> list[str]:
                   for a in ('roll', 'pitch')),
                 ' / '.join(_fmt(s['settling_time_s'], '.2f', ' s') for s in steps),
                 ' / '.join(_fmt(s['overshoot_pct'], '.1f', ' %') for s in steps)))
-    lines += ['', '### Fig. 9: spraying', '',
-              *_header('conditions', 'set', 'worst low-passed deviation', 'raw peak',
-                       'm̂ final error', 'final position error')]
+    lines += ['', '### Fig. 9: spraying, and Eq. 33\'s known mass rate a', '',
+              f'`spraying` flies the estimator with a = 0; `{KNOWN_RATE}` is the same flight '
+              'with the estimator told the commanded flow as a (`known_mass_rate: flow`): the '
+              'Euler step of Eq. 34 then takes off what the flow released over the period, '
+              'and the gradient term corrects only the rest. Deviations of z - z_ref from '
+              'the flow\'s start; |m̂ - m| from the flow\'s start to the end of the flight.', '',
+              *_header('conditions', 'set', 'a', 'worst low-passed deviation', 'raw peak',
+                       '|m̂ - m| RMS / max', 'm̂ final error', 'final position error')]
     for cond in conditions:
-        for name in SETS:
-            r = flights[('spraying', cond)][name].report
+        rows = [(name, 'a = 0', flights[('spraying', cond)][name]) for name in SETS]
+        if (KNOWN_RATE, cond) in flights:
+            rows.insert(1, ('fo_ib', 'commanded flow', flights[(KNOWN_RATE, cond)]['fo_ib']))
+        for name, a, flight in rows:
+            r = flight.report
             mc = r.get('mass_changes') or {}
             err = _get(r, 'mass_estimate', 'final_relative_error')
-            lines.append(_row(cond, name, mm(mc.get('max_altitude_deviation_lowpass_m'), '.2f'),
+            tracking = mass_tracking(flight.run)
+            lines.append(_row(cond, name, a if name == 'fo_ib' else '-',
+                              mm(mc.get('max_altitude_deviation_lowpass_m'), '.2f'),
                               mm(mc.get('max_altitude_deviation_m'), '.2f'),
+                              '- (no estimator)' if tracking is None else
+                              f'{tracking[0]:.3f} / {tracking[1]:.3f} kg',
                               _fmt(None if err is None else 100 * err, '.2f', ' %',
                                    '- (no estimator)'),
                               mm(r.get('final_position_error_m'), '.2f')))

@@ -96,6 +96,11 @@ class Trajectory:
     thrust_setpoint_n: Optional[np.ndarray] = None
 
 
+#: Why the engine refuses Eq. (33)'s a from the commanded flows (the node's option).
+_NO_FLOW_FEED = ('the offline engine does not hand the estimator the commanded flows; fly it '
+                 'with run_scenario')
+
+
 @dataclass
 class ControllerSet:
     """The stages of one controller set, built from its parameter file."""
@@ -162,6 +167,9 @@ def build_controller_set(controller_set: str, vehicle: VehicleParams, schedule: 
     if controller_set == 'fo_ib':
         est = built(estimator_stage, values(estimator_stage, {'method': estimator}),
                     lambda v: estimator_stage.build_estimator_stage(v, vehicle, schedule))
+        if est.flow is not None:
+            raise ConfigError(f'{path} [/quad/{estimator_stage.NODE_NAME}]',
+                              'mass_rate_from_flow', f'is true: {_NO_FLOW_FEED}')
     return ControllerSet(attitude, position, est)
 
 
@@ -194,6 +202,9 @@ class OfflineRun:
                  vehicle: Optional[VehicleParams] = None, schedule: Optional[Schedule] = None,
                  params_path: Optional[Path] = None, overrides: Optional[dict] = None,
                  conditions=None):
+        if scenario.known_mass_rate == 'flow' and controller_set == 'fo_ib':
+            raise ConfigError(scenario.source, 'scenario.known_mass_rate',
+                              f'is {scenario.known_mass_rate!r}: {_NO_FLOW_FEED}')
         self.vehicle = vehicle or load_vehicle()
         self.schedule = schedule or load_schedule()
         self.scenario = scenario

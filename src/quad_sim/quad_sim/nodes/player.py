@@ -48,6 +48,7 @@ from quad_common.node_base import (MODES, STEADY_CLOCK, declare_realtime_priorit
                                    spin_until_stopped)
 from quad_common.params import declare, reject_unknown_overrides
 from quad_common.qos import EVENT_QOS, LATCHED_QOS
+from quad_common.readiness import parse_link_counts
 
 from quad_sim.scenario import (DropEvent, FlowEvent, ForceEvent, PoseSetpoint,
                                TrajectorySetpoint, load_scenario)
@@ -72,6 +73,10 @@ class ScenarioPlayer(Node):
                                        'matched subscriptions each topic needs before '
                                        'publishing (2 with a recorder: receiver + recorder)',
                                        1, 100)
+        self.topic_subscribers = parse_link_counts(declare(
+            self, 'subscribers', [''], 'per-topic exceptions to min_subscribers, '
+            '<topic>=<count> (payload/flow=3 when the estimator takes the flows too)'),
+            'subscribers')
         self.match_timeout_s = declare(self, 'match_timeout_s', 30.0,
                                        'wall time to wait for subscribers, s', 0.1, 3600.0)
         reject_unknown_overrides(self)
@@ -126,7 +131,7 @@ class ScenarioPlayer(Node):
         deadline = time.monotonic() + self.match_timeout_s
         while not stop:
             missing = [p.topic_name for p in needed
-                       if p.get_subscription_count() < self.min_subscribers]
+                       if p.get_subscription_count() < self._subscribers_needed(p.topic_name)]
             if not missing:
                 return True
             if time.monotonic() > deadline:
@@ -135,6 +140,12 @@ class ScenarioPlayer(Node):
                 return False
             executor.spin_once(timeout_sec=0.05)
         return False
+
+    def _subscribers_needed(self, topic_name: str) -> int:
+        for topic, count in self.topic_subscribers.items():
+            if self.resolve_topic_name(topic) == topic_name:
+                return count
+        return self.min_subscribers
 
     def publish_all_stamped(self) -> None:
         """Lockstep: everything now, each stamped with its scenario time."""

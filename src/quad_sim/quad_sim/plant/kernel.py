@@ -48,24 +48,15 @@ import math
 import numpy as np
 from numba import config, njit
 
+from quad_common.flow import (FLOW, cumulative_kg, table_cumulative_kg,
+                              table_time_of_cumulative_s, time_of_cumulative_s)
 from quad_common.kernel_math import rotate_world_to_body
 
-#: Most points of a flow profile the plant takes.
-FLOW_CAPACITY = 64
 #: Contact transitions one ``advance`` call logs before it returns early.
 CONTACT_CAPACITY = 16
 # Contact transitions one substep can make: (lift off, touch down) x 3 passes.
 _CONTACTS_PER_SUBSTEP = 6
 
-#: A flow profile: exact cumulative release of a piecewise-linear rate.
-FLOW = np.dtype([
-    ('points', 'i8'),                          # 0: no flow
-    ('start_s', 'f8'),                         # absolute time the point times count from
-    ('times_s', 'f8', (FLOW_CAPACITY,)),       # from start_s, strictly increasing
-    ('rates_kg_s', 'f8', (FLOW_CAPACITY,)),
-    ('slopes_kg_s2', 'f8', (FLOW_CAPACITY,)),  # rate slope after each point (last: 0)
-    ('cumulative_kg', 'f8', (FLOW_CAPACITY,)),  # released from the start to each point
-])
 
 #: Vehicle and schedule constants of one plant.
 PLANT_PARAMS = np.dtype([
@@ -421,64 +412,11 @@ def fly_free(plants, i, n_steps):
 # ----------------------------------------------------------------------------
 
 @njit(cache=True)
-def _cumulative_kg(f, time_s):
-    """Mass the profile ``f`` released from its beginning up to ``time_s``, kg (exact)."""
-    tau = time_s - f.start_s
-    times = f.times_s
-    if tau <= times[0]:
-        return 0.0
-    k = 0                       # the segment holding tau: times increase strictly
-    while k + 1 < f.points and times[k + 1] <= tau:
-        k += 1
-    x = tau - times[k]
-    return f.cumulative_kg[k] + x * (f.rates_kg_s[k] + 0.5 * f.slopes_kg_s2[k] * x)
-
-
-@njit(cache=True)
-def _time_of_cumulative_s(f, mass_kg):
-    """Earliest absolute time the profile ``f`` has released ``mass_kg`` (inf: never).
-
-    Closed form: the root of a quadratic in the segment where it is reached.
-    """
-    n = f.points
-    if mass_kg <= 0:
-        return f.start_s + f.times_s[0]
-    k = 0                        # first point whose cumulative release reaches the mass
-    while k < n and f.cumulative_kg[k] < mass_kg:
-        k += 1
-    seg = k - 1
-    if k >= n:
-        seg = n - 1
-        if f.rates_kg_s[seg] <= 0:
-            return math.inf
-        return f.start_s + f.times_s[seg] + (mass_kg - f.cumulative_kg[seg]) / f.rates_kg_s[seg]
-    rem = mass_kg - f.cumulative_kg[seg]
-    r, sl = f.rates_kg_s[seg], f.slopes_kg_s2[seg]
-    # 0.5 s x^2 + r x = rem in the stable form (no cancellation).
-    disc = max(r * r + 2.0 * sl * rem, 0.0)
-    x = 2.0 * rem / (r + math.sqrt(disc))
-    x = min(x, f.times_s[seg + 1] - f.times_s[seg])
-    return f.start_s + f.times_s[seg] + x
-
-
-@njit(cache=True)
-def flow_cumulative_kg(flows, j, time_s):
-    """:func:`_cumulative_kg` of ``flows[j]`` (an array of :data:`FLOW`), kg."""
-    return _cumulative_kg(flows[j], time_s)
-
-
-@njit(cache=True)
-def flow_time_of_cumulative_s(flows, j, mass_kg):
-    """:func:`_time_of_cumulative_s` of ``flows[j]``, s."""
-    return _time_of_cumulative_s(flows[j], mass_kg)
-
-
-@njit(cache=True)
 def _payload_at(s, f, time_s):
     """Payload at ``time_s`` (not before the last payload event), kg."""
     if f.points == 0:
         return s.ref_payload_kg
-    left = s.ref_payload_kg - (_cumulative_kg(f, time_s) - s.ref_cumulative_kg)
+    left = s.ref_payload_kg - (cumulative_kg(f, time_s) - s.ref_cumulative_kg)
     return left if left > 0.0 else 0.0
 
 
@@ -494,7 +432,7 @@ def _rebase(s, f, payload_kg, time_s):
     less what the flow releases after it."""
     s.ref_time_s = time_s
     s.ref_payload_kg = payload_kg
-    s.ref_cumulative_kg = 0.0 if f.points == 0 else _cumulative_kg(f, time_s)
+    s.ref_cumulative_kg = 0.0 if f.points == 0 else cumulative_kg(f, time_s)
 
 
 @njit(cache=True)
@@ -507,7 +445,7 @@ def _update_mass(p, s, f):
         if f.points == 0:
             s.empty_time_s = t
         else:
-            t_empty = _time_of_cumulative_s(f, s.ref_cumulative_kg + s.ref_payload_kg)
+            t_empty = time_of_cumulative_s(f, s.ref_cumulative_kg + s.ref_payload_kg)
             s.empty_time_s = min(max(t_empty, s.ref_time_s), t)
 
 
@@ -969,8 +907,8 @@ def warm_up() -> None:
     delivered_slot(3, 1)
     normal_draw(1, 0, 0)
     flows = new_records(FLOW, 1)
-    flow_cumulative_kg(flows, 0, 0.0)
-    flow_time_of_cumulative_s(flows, 0, 0.0)
+    table_cumulative_kg(flows, 0, 0.0)
+    table_time_of_cumulative_s(flows, 0, 0.0)
     forward_mix(1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0)
     inverse_mix(1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0)
     clip_speed_sq(0.0, 0.0, 1.0)

@@ -39,6 +39,8 @@ from typing import Optional
 
 import numpy as np
 
+from quad_common import flow
+
 from quad_sim.plant import kernel as pk
 
 
@@ -114,34 +116,18 @@ class FlowProfile:
                                        FlowProfileError)))
         object.__setattr__(self, 'points', tuple(pts))
         self.validate()
-        if len(pts) > pk.FLOW_CAPACITY:
+        if len(pts) > flow.FLOW_CAPACITY:
             raise FlowProfileError(f'flow profile has {len(pts)} points, more than the '
-                                   f'{pk.FLOW_CAPACITY} the plant takes')
-        # Cumulative release at each point (trapezoids): the exact integral.
-        taus = tuple(p[0] for p in pts)
-        rates = tuple(p[1] for p in pts)
-        cum = [0.0]
-        for i in range(len(pts) - 1):
-            cum.append(cum[-1] + 0.5 * (rates[i] + rates[i + 1]) * (taus[i + 1] - taus[i]))
-        slopes = tuple((rates[i + 1] - rates[i]) / (taus[i + 1] - taus[i])
-                       for i in range(len(pts) - 1)) + (0.0,)
-        object.__setattr__(self, '_taus', taus)
-        object.__setattr__(self, '_rates', rates)
-        object.__setattr__(self, '_slopes', slopes)
-        table = pk.new_records(pk.FLOW)
-        n = len(pts)
-        table['points'] = n
-        table['start_s'] = self.start_time_s
-        table['times_s'][0, :n] = taus
-        table['rates_kg_s'][0, :n] = rates
-        table['slopes_kg_s2'][0, :n] = slopes
-        table['cumulative_kg'][0, :n] = cum
-        table.flags.writeable = False
+                                   f'{flow.FLOW_CAPACITY} the plant takes')
+        table = flow.flow_table(self.start_time_s, pts)
+        object.__setattr__(self, '_taus', tuple(p[0] for p in pts))
+        object.__setattr__(self, '_rates', tuple(p[1] for p in pts))
+        object.__setattr__(self, '_slopes', tuple(table['slopes_kg_s2'][0, :len(pts)].tolist()))
         object.__setattr__(self, '_table', table)
 
     @property
     def table(self) -> np.ndarray:
-        """The profile's segment tables, a read-only length-1 array of ``plant_kernel.FLOW``."""
+        """The profile's segment tables: a read-only length-1 ``quad_common.flow.FLOW`` array."""
         return self._table
 
     def validate(self) -> 'FlowProfile':
@@ -201,7 +187,7 @@ class FlowProfile:
 
     def cumulative_kg(self, time_s: float) -> float:
         """Mass released from the profile's beginning up to ``time_s``, kg (exact)."""
-        return pk.flow_cumulative_kg(self._table, 0, float(time_s))
+        return flow.table_cumulative_kg(self._table, 0, float(time_s))
 
     def released_kg(self, t0_s: float, t1_s: float) -> float:
         """Exact mass released over ``[t0_s, t1_s]``, kg (t1 >= t0)."""
@@ -213,7 +199,7 @@ class FlowProfile:
         Closed form (root of a quadratic per segment); ``math.inf`` if the
         profile never releases that much.
         """
-        return pk.flow_time_of_cumulative_s(self._table, 0, float(mass_kg))
+        return flow.table_time_of_cumulative_s(self._table, 0, float(mass_kg))
 
 
 def flow_event(profile: FlowProfile | None) -> np.ndarray:
