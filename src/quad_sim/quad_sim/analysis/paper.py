@@ -480,19 +480,23 @@ def fig_flow_rate(runs: Mapping[str, RunData]):
     axes[0].plot(t, rate, color='black', label='release rate (commanded)')
     m = run.signals.true_mass
     axes[1].plot(m.t_s, m.values, color='black', label='mass $m$')
-    # The mean rate of m̂ over the trailing 4 s, of its 1 s means (m̂ under `realistic`
-    # jitters by tenths of a kilogram from tick to tick), from the flow's start (the
-    # take-off's m̂ transient, kilograms in a tenth of a second, would set the scale).
-    window_s = 4.0
+    # The mean rate of m̂ over 4 s, of its 1 s means (m̂ under `realistic` jitters by
+    # tenths of a kilogram from tick to tick), from the flow's start (the take-off's m̂
+    # transient, kilograms in a tenth of a second, would set the scale). Drawn at the
+    # middle of the samples it averages (2.5 s before the last): a trailing mean drawn at
+    # its end would show a lag that the estimate does not have.
+    window_s, mean_s = 4.0, 1.0
+    centre_s = 0.5 * (window_s + mean_s)
     for name in ('fo_ib', KNOWN_A):
         if name not in runs:
             continue
         est = runs[name].signals.mass_estimate
-        smooth = metrics.trailing_mean(est.t_s, est.values, 1.0)
+        smooth = metrics.trailing_mean(est.t_s, est.values, mean_s)
         released = (np.interp(est.t_s - window_s, est.t_s, smooth) - smooth) / window_s
-        late = est.t_s >= min((f.start_time_s for f in run.signals.flows), default=0.0)
+        t_mid = est.t_s - centre_s
+        late = t_mid >= min((f.start_time_s for f in run.signals.flows), default=0.0)
         which = 'proposed' if name == 'fo_ib' else 'a known'
-        axes[0].plot(est.t_s[late], released[late], color=COLORS[name], linewidth=0.8,
+        axes[0].plot(t_mid[late], released[late], color=COLORS[name], linewidth=0.8,
                      label=f'$-d\\hat{{m}}/dt$ ({which}, {window_s:g} s mean)')
         axes[1].plot(est.t_s, est.values, color=COLORS[name], linewidth=0.8,
                      label=f'$\\hat{{m}}$ ({which})')
