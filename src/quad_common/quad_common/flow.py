@@ -60,7 +60,8 @@ def flow_table(start_time_s: float, points) -> np.ndarray:
     pts = [(float(t), float(r)) for t, r in points]
     n = len(pts)
     if not 1 <= n <= FLOW_CAPACITY:
-        raise ValueError(f'a flow profile has 1 to {FLOW_CAPACITY} points, got {n}')
+        got = 'none' if n == 0 else f'{n}, more than that'
+        raise ValueError(f'a flow profile has 1 to {FLOW_CAPACITY} points; got {got}')
     taus = [p[0] for p in pts]
     rates = [p[1] for p in pts]
     cum = [0.0]

@@ -73,10 +73,13 @@ class ScenarioPlayer(Node):
                                        'matched subscriptions each topic needs before '
                                        'publishing (2 with a recorder: receiver + recorder)',
                                        1, 100)
-        self.topic_subscribers = parse_link_counts(declare(
+        exceptions = parse_link_counts(declare(
             self, 'subscribers', [''], 'per-topic exceptions to min_subscribers, '
             '<topic>=<count> (payload/flow=3 when the estimator takes the flows too)'),
             'subscribers')
+        # By full name, the publishers' topic_name.
+        self.topic_subscribers = {self.resolve_topic_name(topic): count
+                                  for topic, count in exceptions.items()}
         self.match_timeout_s = declare(self, 'match_timeout_s', 30.0,
                                        'wall time to wait for subscribers, s', 0.1, 3600.0)
         reject_unknown_overrides(self)
@@ -131,7 +134,8 @@ class ScenarioPlayer(Node):
         deadline = time.monotonic() + self.match_timeout_s
         while not stop:
             missing = [p.topic_name for p in needed
-                       if p.get_subscription_count() < self._subscribers_needed(p.topic_name)]
+                       if p.get_subscription_count()
+                       < self.topic_subscribers.get(p.topic_name, self.min_subscribers)]
             if not missing:
                 return True
             if time.monotonic() > deadline:
@@ -140,12 +144,6 @@ class ScenarioPlayer(Node):
                 return False
             executor.spin_once(timeout_sec=0.05)
         return False
-
-    def _subscribers_needed(self, topic_name: str) -> int:
-        for topic, count in self.topic_subscribers.items():
-            if self.resolve_topic_name(topic) == topic_name:
-                return count
-        return self.min_subscribers
 
     def publish_all_stamped(self) -> None:
         """Lockstep: everything now, each stamped with its scenario time."""

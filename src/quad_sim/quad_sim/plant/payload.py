@@ -116,10 +116,10 @@ class FlowProfile:
                                        FlowProfileError)))
         object.__setattr__(self, 'points', tuple(pts))
         self.validate()
-        if len(pts) > flow.FLOW_CAPACITY:
-            raise FlowProfileError(f'flow profile has {len(pts)} points, more than the '
-                                   f'{flow.FLOW_CAPACITY} the plant takes')
-        table = flow.flow_table(self.start_time_s, pts)
+        try:
+            table = flow.flow_table(self.start_time_s, pts)   # which bounds the point count
+        except ValueError as exc:
+            raise FlowProfileError(str(exc)) from exc
         object.__setattr__(self, '_taus', tuple(p[0] for p in pts))
         object.__setattr__(self, '_rates', tuple(p[1] for p in pts))
         object.__setattr__(self, '_slopes', tuple(table['slopes_kg_s2'][0, :len(pts)].tolist()))
