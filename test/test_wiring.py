@@ -75,10 +75,11 @@ def test_every_barrier_counts_all_the_subscribers_of_its_topic(tmp_path, control
         probe.spin_until(lambda: all(observed()[t] >= n for t, n in expected.items()), 20.0)
         probe.spin_for(1.0)
         seen = observed()
+        # /clock: the recorder's two (the recorded topic and its own sim-time clock)
+        # and the orchestrator's watcher, no more: a lockstep node's clock follows
+        # its own ticks (quad_common.node_base.TickedNode), none subscribes /clock.
         clock = topics.absolute(topics.CLOCK)
-        # /clock also has every node's time source; its count is the recorder
-        # and the orchestrator's watcher only: a lower bound.
-        assert seen.pop(clock) >= expected.pop(clock)
+        assert seen.pop(clock) == expected.pop(clock) + 1
         assert seen == expected
     finally:
         if probe is not None:

@@ -59,7 +59,7 @@ from geometry_msgs.msg import InertiaStamped, QuaternionStamped, Vector3Stamped,
 from quad_common import topics
 from quad_common.conversions import (InvalidMessage, mass_estimate_from_msg,
                                      quaternion_from_msg, received_stamp_ns,
-                                     thrust_setpoint_from_msg, wrench_command_msg)
+                                     thrust_setpoint_from_msg, wrench_command_bytes)
 from quad_common.lockstep import InputRule, duplicate_stamp, out_of_order
 from quad_common.node_base import TickedNode, run_node
 from quad_common.params import declare_specs, reject_unknown_overrides
@@ -73,8 +73,8 @@ from fo_attitude_controller.parameters import (NODE_NAME, PARAMETERS, build_atti
 class AttitudeControllerNode(TickedNode):
     """ROS wrapper of the cascade attitude controllers."""
 
-    def __init__(self):
-        super().__init__(NODE_NAME)
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
         values = declare_specs(self, PARAMETERS)
         reject_unknown_overrides(self)
         self.controller_kind = values['controller']
@@ -164,7 +164,7 @@ class AttitudeControllerNode(TickedNode):
                     f'({self.hover_mass_source}) x g')
             else:
                 self.get_logger().info('valid setpoints again: following them')
-        self.pub_wrench.publish(wrench_command_msg(stamp_ns, out.wrench))
+        self.pub_wrench.publish(wrench_command_bytes(stamp_ns, out.wrench))
 
 
 def main(args=None) -> int:

@@ -6,11 +6,13 @@ import statistics
 import time
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import InertiaStamped, QuaternionStamped, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 
 from quad_common import scheduling, topics
 from quad_common.config import load_schedule, load_vehicle
+from quad_common.diagnostics import DIAGNOSTICS_TOPIC
 from quad_common.conversions import (inertia_msg, odometry_msg, quaternion_msg, stamp_to_ns,
                                      vector3_msg, wrench_command_from_msg)
 from quad_common.node_base import SUMMARY_MARKER
@@ -100,6 +102,37 @@ def test_lockstep_one_command_per_tick_with_the_right_signs(lease, harness, tmp_
         assert abs(u3) < 1e-9 and abs(u4) < 1e-9
     log = node.log()
     assert 'rejected message on /quad/attitude_setpoint: quaternion[0] is nan' in log
+
+
+def test_in_lockstep_the_node_clock_is_its_newest_tick_without_a_clock_topic(lease, harness,
+                                                                            tmp_path):
+    """No /clock subscription (each sample would wake the process): the ticks set the time."""
+    statuses = []
+    harness.node.create_subscription(
+        DiagnosticArray, DIAGNOSTICS_TOPIC,
+        lambda msg: statuses.extend((stamp_to_ns(msg.header.stamp), s.name) for s in msg.status),
+        10)
+    node = start_node(lease, 'fo_attitude_controller', 'attitude_controller_node', tmp_path)
+    try:
+        assert harness.wait_matched(), node.log()
+        assert harness.node.count_subscribers('/clock') == 0
+        ticks = 12
+        for k in range(ticks):
+            stamp = SCHEDULE.tick_time_ns(k)
+            if k % SCHEDULE.position_every_ticks == 0:
+                harness.pub_att.publish(quaternion_msg(stamp, topics.WORLD_FRAME, (0, 0, 0, 1)))
+                harness.pub_thrust.publish(vector3_msg(stamp, topics.BODY_FRAME,
+                                                       (0.0, 0.0, HOVER_THRUST_N)))
+            harness.pub_odom.publish(level_odom(stamp))
+            assert harness.spin_until(lambda: len(harness.wrenches) == k + 1, 10.0), node.log()
+        statuses.clear()
+        # Its next status (once per wall second) is stamped with the node's clock.
+        assert harness.spin_until(lambda: any('attitude_controller' in name
+                                              for _, name in statuses), 5.0), node.log()
+    finally:
+        assert node.stop() == 0, node.log()
+    stamp_ns = next(stamp for stamp, name in statuses if 'attitude_controller' in name)
+    assert stamp_ns == SCHEDULE.tick_time_ns(ticks - 1)
 
 
 def test_realtime_publishes_at_500_hz_and_fails_safe_without_setpoints(lease, harness,

@@ -13,6 +13,8 @@ import math
 
 import rclpy
 
+from quad_common.conversions import wrench_command_from_bytes
+
 from fo_attitude_controller.node import AttitudeControllerNode
 
 LEVEL = (0.0, 0.0, 0.0, 1.0)
@@ -29,8 +31,8 @@ def attitude_node(lease):
     try:
         node = AttitudeControllerNode()
         published = []
-        node.pub_wrench.publish = lambda msg: published.append(
-            (msg.wrench.force.z, msg.wrench.torque.x))
+        node.pub_wrench.publish = lambda data: published.append(
+            wrench_command_from_bytes(data)[1][:2])
         yield node, published
         node.destroy_node()
     finally:

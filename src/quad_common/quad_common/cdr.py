@@ -1,4 +1,4 @@
-"""Fast CDR encoding and decoding of the 500 Hz odometry. Pure (struct only).
+"""Fast CDR encoding and decoding of the messages every tick carries. Pure (struct only).
 
 ``nav_msgs/Odometry`` carries two 36-double covariance arrays; rclpy spends
 about 50 us converting and serialising one message and as much again to
@@ -10,7 +10,18 @@ send, with zeroed padding and zero covariances, so any ROS subscriber (or a
 bag reader) sees an ordinary ``nav_msgs/Odometry``; the test checks this
 against rclpy's own (de)serialisation.
 
-Layout (offsets after the 4-byte encapsulation header): header.stamp (int32
+The other messages of every tick are made here too, for the same reason
+(rclpy's conversion of a typed message costs more than the message's whole
+trip through the middleware, measured in bench/NOTES.md): ``/clock``
+(:func:`encode_clock`), ``/quad/rotor_speeds`` (:func:`encode_joint_state`)
+and ``/quad/wrench_cmd`` (:func:`encode_wrench_stamped`, read back by the
+simulator with :func:`decode_wrench_stamped`). Their bytes are the ones an
+rclpy publisher of the typed message puts on the wire (zeroed padding, no
+trailing alignment: a bag recorded before this codec and one after are
+byte-identical); ``rclpy.serialization.serialize_message`` may leave
+uninitialised padding bytes and 4 trailing ones, which readers ignore.
+
+Odometry layout (offsets after the 4-byte encapsulation header): header.stamp (int32
 sec, uint32 nanosec), header.frame_id (uint32 length incl. NUL, chars),
 child_frame_id (aligned 4), then 8-aligned doubles: pose.position (3),
 pose.orientation (4), pose.covariance (36), twist.linear (3), twist.angular
@@ -27,6 +38,7 @@ _LENGTH = struct.Struct('<I')
 _POSE = struct.Struct('<7d')
 _TWIST = struct.Struct('<6d')
 _COVARIANCE_BYTES = 36 * 8
+_VECTOR3_PAIR = struct.Struct('<6d')
 
 
 class CdrError(ValueError):
@@ -101,3 +113,65 @@ def decode_odometry(data: bytes):
         raise CdrError(f'truncated Odometry: {len(data)} bytes, expected {end}')
     return (stamp_ns, frame_id, child_frame_id, pose[0:3], pose[3:7], twist[0:3],
             twist[3:6])
+
+
+def _header(time_ns: int, frame_id: str) -> bytearray:
+    sec, nanosec = divmod(int(time_ns), 1_000_000_000)
+    return bytearray(_STAMP.pack(sec, nanosec)) + _string(frame_id)
+
+
+def _pad(body: bytearray, size: int) -> None:
+    body += b'\x00' * (_align(len(body), size) - len(body))
+
+
+def encode_clock(time_ns: int) -> bytes:
+    """Serialized ``rosgraph_msgs/Clock``."""
+    sec, nanosec = divmod(int(time_ns), 1_000_000_000)
+    return _ENCAPSULATION + _STAMP.pack(sec, nanosec)
+
+
+def encode_wrench_stamped(time_ns: int, frame_id: str, force, torque) -> bytes:
+    """Serialized ``geometry_msgs/WrenchStamped``."""
+    body = _header(time_ns, frame_id)
+    _pad(body, 8)
+    body += _VECTOR3_PAIR.pack(*force, *torque)
+    return _ENCAPSULATION + bytes(body)
+
+
+def decode_wrench_stamped(data: bytes):
+    """(sec, nanosec, frame_id, force, torque) of a serialized ``WrenchStamped``.
+
+    The stamp is returned as its two fields, for the caller's own stamp
+    check. Raises CdrError on bytes that are not a WrenchStamped.
+    """
+    if data[:2] != b'\x00\x01':
+        raise CdrError(f'encapsulation {data[:4].hex()} is not little-endian CDR')
+    try:
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        frame_id, offset = _read_string(data, 8)
+        values = _VECTOR3_PAIR.unpack_from(data, 4 + _align(offset, 8))
+    except struct.error as exc:
+        raise CdrError(f'truncated WrenchStamped ({len(data)} bytes): {exc}') from exc
+    return sec, nanosec, frame_id, values[0:3], values[3:6]
+
+
+def _double_sequence(body: bytearray, values) -> None:
+    _pad(body, 4)
+    body += _LENGTH.pack(len(values))
+    if values:
+        _pad(body, 8)
+        body += struct.pack(f'<{len(values)}d', *values)
+
+
+def encode_joint_state(time_ns: int, frame_id: str, names, position, velocity,
+                       effort) -> bytes:
+    """Serialized ``sensor_msgs/JointState``."""
+    body = _header(time_ns, frame_id)
+    _pad(body, 4)
+    body += _LENGTH.pack(len(names))
+    for name in names:
+        _pad(body, 4)
+        body += _string(name)
+    for values in (position, velocity, effort):
+        _double_sequence(body, values)
+    return _ENCAPSULATION + bytes(body)

@@ -19,7 +19,8 @@ from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from quad_common.cdr import CdrError, decode_odometry, encode_odometry
+from quad_common.cdr import (CdrError, decode_odometry, decode_wrench_stamped, encode_clock,
+                             encode_joint_state, encode_odometry, encode_wrench_stamped)
 from quad_common.limits import InputLimits, norm_beyond
 from quad_common.rotations import NotUnitQuaternion, unit_quaternion
 from quad_common import state
@@ -42,11 +43,16 @@ def received_stamp_ns(stamp: Time, field: str = 'header.stamp') -> int:
     builtin_interfaces/Time counts ``sec`` >= 0 here (simulation and ROS
     time both start at or after 0) and ``nanosec`` in [0, 1e9).
     """
-    if stamp.sec < 0:
-        raise InvalidMessage(f'{field}.sec is {stamp.sec} (must be >= 0)')
-    if stamp.nanosec >= 1_000_000_000:
-        raise InvalidMessage(f'{field}.nanosec is {stamp.nanosec} (must be < 1e9)')
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
+    return stamp_fields_ns(stamp.sec, stamp.nanosec, field)
+
+
+def stamp_fields_ns(sec: int, nanosec: int, field: str = 'header.stamp') -> int:
+    """:func:`received_stamp_ns` of a stamp given as its two fields (decoded bytes)."""
+    if sec < 0:
+        raise InvalidMessage(f'{field}.sec is {sec} (must be >= 0)')
+    if nanosec >= 1_000_000_000:
+        raise InvalidMessage(f'{field}.nanosec is {nanosec} (must be < 1e9)')
+    return sec * 1_000_000_000 + nanosec
 
 
 def ns_to_stamp(time_ns: int) -> Time:
@@ -58,6 +64,11 @@ def ns_to_stamp(time_ns: int) -> Time:
 def clock_msg(time_ns: int) -> Clock:
     """rosgraph_msgs/Clock at ``time_ns``."""
     return Clock(clock=ns_to_stamp(time_ns))
+
+
+def clock_bytes(time_ns: int) -> bytes:
+    """Serialized :func:`clock_msg` (published every tick), fast (:mod:`quad_common.cdr`)."""
+    return encode_clock(time_ns)
 
 
 # -- checks ----------------------------------------------------------------
@@ -201,6 +212,24 @@ def wrench_command_msg(time_ns: int, u) -> WrenchStamped:
     return wrench_msg(time_ns, BODY_FRAME, (0.0, 0.0, u[0]), (u[1], u[2], u[3]))
 
 
+def wrench_command_bytes(time_ns: int, u) -> bytes:
+    """Serialized :func:`wrench_command_msg` (500 Hz), fast (:mod:`quad_common.cdr`)."""
+    return encode_wrench_stamped(time_ns, BODY_FRAME, (0.0, 0.0, float(u[0])),
+                                 (float(u[1]), float(u[2]), float(u[3])))
+
+
+def wrench_command_from_bytes(data: bytes, limits: InputLimits | None = None
+                              ) -> tuple[int, tuple[float, float, float, float]]:
+    """(stamp_ns, command) from ``/quad/wrench_cmd`` bytes: the checks and numbers of
+    :func:`received_stamp_ns` and :func:`wrench_command_from_msg`."""
+    try:
+        sec, nanosec, frame_id, force, torque = decode_wrench_stamped(data)
+    except CdrError as exc:
+        raise InvalidMessage(str(exc)) from exc
+    return (stamp_fields_ns(sec, nanosec),
+            _validated_wrench_command(frame_id, force, torque, limits))
+
+
 def wrench_command_from_msg(msg: WrenchStamped, limits: InputLimits | None = None
                             ) -> tuple[float, float, float, float]:
     """Validated (U1 N, U2, U3, U4 N m) from a ``/quad/wrench_cmd`` message.
@@ -213,11 +242,17 @@ def wrench_command_from_msg(msg: WrenchStamped, limits: InputLimits | None = Non
     (counted by the simulator as saturated ticks). Without ``limits`` only
     U1 >= 0 is required of the numbers (reading a bag).
     """
+    return _validated_wrench_command(msg.header.frame_id, _xyz(msg.wrench.force),
+                                     _xyz(msg.wrench.torque), limits)
+
+
+def _validated_wrench_command(frame_id: str, force, torque, limits: InputLimits | None
+                              ) -> tuple[float, float, float, float]:
     max_thrust_n = math.inf if limits is None else limits.max_thrust_n
     max_torque_n_m = (math.inf,) * 3 if limits is None else limits.max_torque_n_m
-    require_frame('header.frame_id', msg.header.frame_id, (BODY_FRAME,))
-    fx, fy, fz = require_finite('wrench.force', _xyz(msg.wrench.force))
-    torque = require_finite('wrench.torque', _xyz(msg.wrench.torque))
+    require_frame('header.frame_id', frame_id, (BODY_FRAME,))
+    fx, fy, fz = require_finite('wrench.force', force)
+    torque = require_finite('wrench.torque', torque)
     if fx != 0.0 or fy != 0.0:
         raise InvalidMessage(f'wrench.force is ({fx}, {fy}, {fz}): rotors give thrust along '
                              'base_link z only, x and y must be 0')
@@ -357,6 +392,12 @@ def rotor_speeds_msg(time_ns: int, speeds_rad_s) -> JointState:
     msg.name = list(ROTOR_JOINT_NAMES)
     msg.velocity = [float(s) for s in speeds_rad_s]
     return msg
+
+
+def rotor_speeds_bytes(time_ns: int, speeds_rad_s) -> bytes:
+    """Serialized :func:`rotor_speeds_msg`, fast (:mod:`quad_common.cdr`)."""
+    return encode_joint_state(time_ns, BODY_FRAME, ROTOR_JOINT_NAMES, (),
+                              [float(s) for s in speeds_rad_s], ())
 
 
 # -- payload events --------------------------------------------------------

@@ -56,6 +56,8 @@ from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.time import Time
+from rclpy.time_source import CLOCK_TOPIC
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Bool, String
 
@@ -197,6 +199,7 @@ class TickedNode(Node):
         self._lead_bound_ns = -1     # stamps up to this are within the lead (_too_far_ahead)
         if self.mode == 'lockstep':
             self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
+            self._clock_follows_ticks()
         self.throttled = ThrottledLog(self.get_logger())
         self.counters = {'ticks': 0, 'missed_deadlines': 0, 'rejected_messages': 0,
                          'core_faults': 0}
@@ -220,6 +223,29 @@ class TickedNode(Node):
                                f'time mode on {self.resolve_topic_name(topics.TIME_MODE)}')
 
     # -- set-up ----------------------------------------------------------
+    def _clock_follows_ticks(self) -> None:
+        """Lockstep: set this node's sim-time clock from the ticks it computes, not /clock.
+
+        Under ``use_sim_time`` rclpy subscribes ``/clock`` and deserializes
+        every sample in Python, 500 times a second, in every node: in runs
+        alternated in one invocation that cost the whole lockstep run 2.07-2.15
+        ms of CPU per 2 ms tick against 1.52-1.94 without, the 100 Hz nodes
+        most of it (0.31-0.32 and 0.35-0.37 ms against 0.20-0.26 and
+        0.25-0.32 for the estimator and the position controller;
+        docs/benchmarks.md has the same comparison in real-time factor).
+        In lockstep a node's time is the stamp of the tick it computes, so
+        :meth:`_drain` sets the clock to t_k before each :meth:`on_tick`;
+        ``get_clock().now()`` is then the sim time of this node's newest tick
+        (0 before the first). Its timers run on the steady clock either way.
+        ``QUAD_CLOCK_TOPIC=1`` keeps the subscription (the behaviour before,
+        for bench/bench_lockstep.py's comparison).
+        """
+        if os.environ.get(CLOCK_TOPIC_ENV) == '1':
+            return
+        for subscription in list(self.subscriptions):
+            if subscription.topic_name == CLOCK_TOPIC:
+                self.destroy_subscription(subscription)
+
     @property
     def lockstep(self) -> bool:
         """True in lockstep mode."""
@@ -448,6 +474,9 @@ class TickedNode(Node):
                     self._last_valid[i] = value
                 inputs.append(value)
             self.counters['ticks'] += 1
+            if self.lockstep:
+                self.get_clock().set_ros_time_override(
+                    Time(nanoseconds=release.stamp_ns, clock_type=ClockType.ROS_TIME))
             self.on_tick(release.tick, release.stamp_ns, tuple(inputs))
 
     def _check_deadlines(self) -> None:
@@ -562,6 +591,8 @@ class StopRequest:
 
 #: Environment variable choosing the executor (for before/after benchmarks).
 EXECUTOR_ENV = 'QUAD_EXECUTOR'
+#: ``1``: a lockstep node keeps rclpy's /clock subscription (before/after benchmarks).
+CLOCK_TOPIC_ENV = 'QUAD_CLOCK_TOPIC'
 #: Environment variable naming a directory: each node writes <name>.prof (cProfile).
 PROFILE_ENV = 'QUAD_PROFILE_DIR'
 

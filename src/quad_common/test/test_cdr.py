@@ -1,14 +1,20 @@
-"""The fast odometry codec produces and reads exactly rclpy's Odometry CDR."""
+"""The fast codecs (odometry, clock, rotor speeds, wrench) produce and read rclpy's CDR."""
 
 import math
 
 import pytest
+from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from rclpy.serialization import deserialize_message, serialize_message
 
 from quad_common.cdr import CdrError, decode_odometry, stamp_ns_of
-from quad_common.conversions import (InvalidMessage, odometry_bytes, odometry_from_bytes,
-                                     odometry_from_msg, odometry_msg)
+from quad_common.conversions import (InvalidMessage, clock_bytes, clock_msg, odometry_bytes,
+                                     odometry_from_bytes, odometry_from_msg, odometry_msg,
+                                     received_stamp_ns, rotor_speeds_bytes, rotor_speeds_msg,
+                                     wrench_command_bytes, wrench_command_from_bytes,
+                                     wrench_command_from_msg, wrench_command_msg)
 
 STATE = (1_234_567_890_123, (1.5, -2.25, 3.0), (0.1, -0.2, 0.3, math.sqrt(1 - 0.14)),
          (0.4, 0.5, -0.6), (0.7, -0.8, 0.9))
@@ -37,3 +43,36 @@ def test_bad_bytes_are_refused_with_the_reason():
         odometry_from_bytes(nan)
     with pytest.raises(InvalidMessage, match='encapsulation'):
         odometry_from_bytes(b'\x01\x01' + data[2:])
+
+
+@pytest.mark.parametrize('time_ns', [0, 2_000_000, 1_234_567_890_123])
+def test_clock_bytes_are_the_clock_message(time_ns):
+    assert deserialize_message(clock_bytes(time_ns), Clock) == clock_msg(time_ns)
+    assert clock_bytes(time_ns) == serialize_message(clock_msg(time_ns))
+
+
+def test_rotor_speed_bytes_are_the_joint_state_message():
+    speeds = (400.0, 401.5, -402.25, 1e-300)
+    data = rotor_speeds_bytes(STATE[0], speeds)
+    assert deserialize_message(data, JointState) == rotor_speeds_msg(STATE[0], speeds)
+
+
+def test_wrench_bytes_are_the_command_message_and_read_back_alike():
+    u = (245.25, 0.125, -0.5, 1e-3)
+    data = wrench_command_bytes(STATE[0], u)
+    reference = wrench_command_msg(STATE[0], u)
+    assert deserialize_message(data, WrenchStamped) == reference
+    # rclpy's own bytes (unzeroed padding, trailing alignment) read back to the same numbers.
+    assert wrench_command_from_bytes(serialize_message(reference)) == \
+        (received_stamp_ns(reference.header.stamp), wrench_command_from_msg(reference)) == \
+        (STATE[0], u)
+
+
+def test_bad_wrench_bytes_are_refused_with_the_reason():
+    data = wrench_command_bytes(STATE[0], (245.0, 0.0, 0.0, 0.0))
+    with pytest.raises(InvalidMessage, match='truncated WrenchStamped'):
+        wrench_command_from_bytes(data[:40])
+    with pytest.raises(InvalidMessage, match='encapsulation'):
+        wrench_command_from_bytes(b'\x01\x01' + data[2:])
+    with pytest.raises(InvalidMessage, match=r'wrench.force.z is -1.0 N'):
+        wrench_command_from_bytes(wrench_command_bytes(STATE[0], (-1.0, 0.0, 0.0, 0.0)))

@@ -14,15 +14,17 @@ import math
 
 from geometry_msgs.msg import InertiaStamped, PoseStamped, QuaternionStamped, WrenchStamped
 from hypothesis import given, strategies as st
+from rclpy.serialization import deserialize_message, serialize_message
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from quad_common.cdr import encode_odometry
 from quad_common.config import load_vehicle
-from quad_common.conversions import (force_from_msg, mass_estimate_from_msg, odometry_bytes,
-                                     odometry_from_bytes, payload_drop_from_msg,
+from quad_common.conversions import (InvalidMessage, force_from_msg, mass_estimate_from_msg,
+                                     odometry_bytes, odometry_from_bytes, payload_drop_from_msg,
                                      payload_flow_from_msg, pose_from_msg, quaternion_from_msg,
-                                     thrust_setpoint_from_msg, vector3_msg,
-                                     wrench_command_from_msg)
+                                     received_stamp_ns, thrust_setpoint_from_msg,
+                                     vector3_msg, wrench_command_bytes,
+                                     wrench_command_from_bytes, wrench_command_from_msg)
 from quad_common.limits import InputLimits
 from quad_common.property_testing import (SETTINGS, finite_within, frames, norm, numbers,
                                           refused_or)
@@ -97,6 +99,37 @@ def test_wrench_command(frame, force, torque):
             assert math.isfinite(value) and abs(value) <= limit
     if refused_or(check, wrench_command_from_msg, wrench(frame, force, torque), LIMITS):
         assert frame in ('base_link', '') and force[:2] == (0.0, 0.0)
+
+
+@SETTINGS
+@given(frames, vectors, vectors, st.integers(-2**31, 2**31 - 1), st.integers(0, 2**32 - 1))
+def test_wrench_command_bytes_parse_like_the_message(frame, force, torque, sec, nanosec):
+    """The simulator's raw path (quad_common.cdr) gives the message path's numbers or refusal."""
+    msg = wrench(frame, force, torque)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+
+    def message_path(msg):
+        return received_stamp_ns(msg.header.stamp), wrench_command_from_msg(msg, LIMITS)
+
+    def outcome(parse, arg):
+        try:
+            return parse(arg)
+        except InvalidMessage as exc:
+            return str(exc)
+    data = serialize_message(msg)
+    # What a typed subscriber gets (the wire drops what follows a NUL in frame_id).
+    expected = outcome(message_path, deserialize_message(data, WrenchStamped))
+    got = outcome(lambda data: wrench_command_from_bytes(data, LIMITS), data)
+    # NaN != NaN: compare the text of both (a refusal names no number twice alike otherwise).
+    assert repr(got) == repr(expected)
+
+
+@SETTINGS
+@given(st.integers(0, 60), st.binary(min_size=1, max_size=8))
+def test_wrench_command_from_corrupted_bytes(position, garbage):
+    good = wrench_command_bytes(10, (245.0, 0.1, -0.1, 0.0))
+    data = good[:position] + garbage + good[position + len(garbage):]
+    refused_or(lambda parsed: None, wrench_command_from_bytes, data, LIMITS, names_field=False)
 
 
 @SETTINGS

@@ -96,10 +96,11 @@ from quad_common import topics
 from quad_common import diagnostics
 from quad_common.config import ConfigError, load_schedule, load_vehicle
 from quad_common.diagnostics import DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_TOPIC, diagnostics_msg
-from quad_common.conversions import (InvalidMessage, clock_msg, force_from_msg,
+from quad_common.conversions import (InvalidMessage, clock_bytes, force_from_msg,
                                      inertia_msg, odometry_bytes, payload_drop_from_msg,
-                                     payload_flow_from_msg, received_stamp_ns, rotor_speeds_msg,
-                                     stamp_to_ns, wrench_command_from_msg, wrench_msg)
+                                     payload_flow_from_msg, received_stamp_ns,
+                                     rotor_speeds_bytes, stamp_to_ns, wrench_command_from_bytes,
+                                     wrench_msg)
 from quad_common.limits import (DEFAULT_MAX_DISTURBANCE_FORCE_N, DEFAULT_MAX_FLOW_RATE_KG_S,
                                 InputLimits)
 from quad_common.lockstep import (Arrival, InputRule, OutOfOrderEvent, TickGate, duplicate_stamp,
@@ -147,7 +148,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('start_barrier.subscribers', [''],
               '<topic>=<count> for outputs (besides /quad/odom) that must match '
               'that many subscriptions before tick 0'),
-    ParamSpec('start_barrier.settle_s', 0.5,
+    # Short: the ready flags already prove each link at both ends (quad_common.readiness).
+    ParamSpec('start_barrier.settle_s', 0.1,
               'wall time to wait after the barrier is met, s', 0.0, 60.0),
     ParamSpec('start_barrier.timeout_s', 60.0,
               'give up (exit 1) if the barrier is not met in this wall time, s', 0.1, 3600.0),
@@ -175,8 +177,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
 class QuadSimNode(Node):
     """The variable-mass quadrotor plant node."""
 
-    def __init__(self):
-        super().__init__('quad_sim', namespace=topics.NAMESPACE)
+    def __init__(self, **kwargs):
+        super().__init__('quad_sim', namespace=topics.NAMESPACE, **kwargs)
         self.mode = declare(self, 'mode', 'lockstep',
                             'time mode: lockstep (this node owns time) or realtime',
                             choices=MODES)
@@ -251,8 +253,9 @@ class QuadSimNode(Node):
         self.pub_mass = self.create_publisher(InertiaStamped, topics.TRUE_MASS, STREAM_QOS)
         self.pub_disturbance = self.create_publisher(WrenchStamped, topics.TRUE_DISTURBANCE,
                                                      STREAM_QOS)
+        # Raw, decoded by quad_common.cdr: the one message the simulator takes every tick.
         self.sub_wrench = self.create_subscription(WrenchStamped, topics.WRENCH_CMD,
-                                                   self._on_wrench, STREAM_QOS)
+                                                   self._on_wrench, STREAM_QOS, raw=True)
         self.publisher_watch = PublisherWatch(self, self.throttled)
         self.publisher_watch.add(topics.WRENCH_CMD, self.sub_wrench)
         self.create_timer(1.0, self.publisher_watch.check, clock=STEADY_CLOCK)
@@ -329,10 +332,9 @@ class QuadSimNode(Node):
                 f'{stamp_to_ns(msg.header.stamp) * 1e-9:.3f} s, received at '
                 f'{self._now_ns() * 1e-9:.3f} s; applied at once'))
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
+    def _on_wrench(self, data: bytes) -> None:
         try:
-            stamp_ns = received_stamp_ns(msg.header.stamp)
-            command = wrench_command_from_msg(msg, self.limits)
+            stamp_ns, command = wrench_command_from_bytes(data, self.limits)
         except InvalidMessage as exc:
             # Answers no tick: anyone can publish here (see TickGate.offer).
             self._reject(topics.WRENCH_CMD, str(exc))
@@ -433,8 +435,8 @@ class QuadSimNode(Node):
         # publish costs ~0.1-0.2 ms here; the rest goes out while they compute.
         self.pub_odom.publish(odom)
         if self.mode == 'lockstep':
-            self.pub_clock.publish(clock_msg(stamp_ns))
-        self.pub_rotors.publish(rotor_speeds_msg(stamp_ns, state.rotor_speeds_rad_s))
+            self.pub_clock.publish(clock_bytes(stamp_ns))
+        self.pub_rotors.publish(rotor_speeds_bytes(stamp_ns, state.rotor_speeds_rad_s))
         self.pub_truth_odom.publish(truth)
         if out.publish_truth:
             self.pub_mass.publish(inertia_msg(stamp_ns, topics.BODY_FRAME, plant.mass_kg,
@@ -622,7 +624,8 @@ def _event_topic(event) -> str:
     return topics.DISTURBANCE_FORCE
 
 
-def _run(node: QuadSimNode, executor, stop) -> int:
+def fly(node: QuadSimNode, executor, stop) -> int:
+    """The simulator's loop: the start barrier, then ticks until the end; exit code."""
     if node.mode == 'realtime':
         if node.barrier_in_realtime:
             if not node.wait_for_peers(executor, stop):
@@ -639,7 +642,7 @@ def _run(node: QuadSimNode, executor, stop) -> int:
 
 def main(args=None) -> int:
     """Entry point of ``quad_sim_node``."""
-    return run_node(QuadSimNode, args, spin=_run)
+    return run_node(QuadSimNode, args, spin=fly)
 
 
 if __name__ == '__main__':
