@@ -3,8 +3,12 @@
 docs/design.md section 4: two lockstep runs of a scenario record identical
 ``/quad/odom`` messages (under the default ideal conditions the very bytes of
 ``/quad/ground_truth/odom``), and the offline engine's trajectory equals the
-lockstep ROS run's to floating-point round-off (asserted to 1e-9).
+lockstep ROS run's to floating-point round-off (asserted to 1e-9). The same
+run with every node in one process (``run_scenario --compose``) records the
+same bag: every topic's messages, bytes and log times.
 """
+
+import json
 
 import numpy as np
 import pytest
@@ -32,13 +36,50 @@ def odometry_messages(bag_dir, topic='/quad/odom'):
 
 @pytest.fixture(scope='module')
 def bags(tmp_path_factory):
+    """Two multi-process runs: the second with every node's clock on /clock
+    (QUAD_CLOCK_TOPIC=1, as before the clocks followed the ticks)."""
     bags = []
-    for i in range(2):
+    for i, env in enumerate(({}, {'QUAD_CLOCK_TOPIC': '1'})):
         out = tmp_path_factory.mktemp(f'run{i}')
-        result = run_scenario(out, SCENARIO, '--duration', str(DURATION_S), '--no-report')
+        result = run_scenario(out, SCENARIO, '--duration', str(DURATION_S), '--no-report',
+                              env=env)
         assert result.returncode == 0, f'{result.stdout}\n{result.stderr}'
         bags.append(out / 'bag')
     return bags
+
+
+@pytest.fixture(scope='module')
+def composed_bag(tmp_path_factory):
+    out = tmp_path_factory.mktemp('composed')
+    result = run_scenario(out, SCENARIO, '--duration', str(DURATION_S), '--no-report',
+                          '--compose')
+    assert result.returncode == 0, f'{result.stdout}\n{result.stderr}'
+    assert 'in one process (node_container)' in result.stdout
+    summaries = json.loads((out / 'summaries.json').read_text())
+    assert sorted(summaries) == sorted(['bag_recorder', 'quad_sim', 'mass_estimator',
+                                        'position_controller', 'attitude_controller',
+                                        'scenario_player'])
+    assert summaries['quad_sim']['ticks'] == round(DURATION_S / 0.002)
+    assert summaries['bag_recorder']['lost_messages'] == 0
+    return out / 'bag'
+
+
+def every_topic(bag_dir):
+    """topic -> [(log time ns, bytes)] of every message in the bag."""
+    out = {}
+    for message in open_bag(bag_dir).messages():
+        out.setdefault(message.topic, []).append((message.log_time_ns, bytes(message.data)))
+    return out
+
+
+def test_the_composed_run_records_the_multi_process_run_s_bag(bags, composed_bag):
+    separate, composed = every_topic(bags[0]), every_topic(composed_bag)
+    assert sorted(composed) == sorted(separate)
+    for topic, period_s in (('/quad/odom', 0.002), ('/quad/wrench_cmd', 0.002),
+                            ('/quad/mass_estimate', 0.01)):
+        assert len(composed[topic]) == len(separate[topic]) == round(DURATION_S / period_s) + 1
+    for topic, messages in separate.items():
+        assert composed[topic] == messages, topic
 
 
 @pytest.fixture(scope='module')
@@ -55,6 +96,14 @@ def test_two_lockstep_runs_record_identical_odometry(two_runs):
     first, second = two_runs
     assert len(first) == len(second) == round(DURATION_S / 0.002) + 1
     assert [data for data, _ in first] == [data for data, _ in second]
+
+
+def test_clocks_on_their_ticks_or_on_the_clock_topic_record_the_same_bag(bags):
+    """Whether a node's clock follows its ticks or /clock changes no message."""
+    on_ticks, on_topic = every_topic(bags[0]), every_topic(bags[1])
+    assert sorted(on_ticks) == sorted(on_topic)
+    for topic, messages in on_topic.items():
+        assert on_ticks[topic] == messages, topic
 
 
 @pytest.mark.parametrize('controller_set', ['fo_ib'])

@@ -26,6 +26,7 @@ setup(
             'bag_info = quad_sim.bag.info:main',
             'bag_report = quad_sim.analysis.report:main',
             'bag_record = quad_sim.nodes.recorder:main',
+            'node_container = quad_sim.nodes.container:main',
             'bag_replay = quad_sim.nodes.replay:main',
             'tune_gains = quad_sim.tuning.cli:main',
             'quad_cmd = quad_sim.command:main',

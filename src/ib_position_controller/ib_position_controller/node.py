@@ -116,8 +116,8 @@ from ib_position_controller.stage import (NODE_NAME, PARAMETERS, InvalidSetpoint
 class PositionControllerNode(TickedNode):
     """ROS wrapper of :class:`~ib_position_controller.stage.PositionStage`."""
 
-    def __init__(self):
-        super().__init__(NODE_NAME)
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
         values = declare_specs(self, PARAMETERS)
         reject_unknown_overrides(self)
         self.controller_kind = values['controller']

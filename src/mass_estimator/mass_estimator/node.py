@@ -125,8 +125,8 @@ STATUS_TOPIC = 'mass_estimator/status'
 class MassEstimatorNode(TickedNode):
     """ROS wrapper of :class:`~mass_estimator.stage.EstimatorStage`."""
 
-    def __init__(self):
-        super().__init__(NODE_NAME)
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
         values = declare_specs(self, PARAMETERS)
         reject_unknown_overrides(self)
         schedule = self.schedule

@@ -247,9 +247,7 @@ def start_node(lease: DomainLease, package: str, executable: str, log_dir: Path,
     """Start ``package``/``executable`` on the lease's domain with ``-p`` parameters."""
     command = [str(find_executable(package, executable))] + list(args or [])
     if params:
-        command.append('--ros-args')
-        for key, value in params.items():
-            command += ['-p', f'{key}:={_param_text(value)}']
+        command += ['--ros-args', *parameter_arguments(params)]
     name = name or executable
     log_path = Path(log_dir) / f'{name}.log'
     log_file = open(log_path, 'w')
@@ -257,6 +255,14 @@ def start_node(lease: DomainLease, package: str, executable: str, log_dir: Path,
                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                preexec_fn=_stop_with_parent)
     return NodeProcess(name, process, log_path, log_file)
+
+
+def parameter_arguments(params: dict) -> list[str]:
+    """``-p name:=value`` for each parameter (ROS arguments, after ``--ros-args``)."""
+    out = []
+    for key, value in params.items():
+        out += ['-p', f'{key}:={_param_text(value)}']
+    return out
 
 
 def _stop_with_parent() -> None:

@@ -61,8 +61,8 @@ def _ns(t_s: float) -> int:
 class ScenarioPlayer(Node):
     """Publishes one scenario's program."""
 
-    def __init__(self):
-        super().__init__('scenario_player', namespace=topics.NAMESPACE)
+    def __init__(self, **kwargs):
+        super().__init__('scenario_player', namespace=topics.NAMESPACE, **kwargs)
         self.mode = declare(self, 'mode', 'lockstep', 'time mode of the run', choices=MODES)
         declare_realtime_priority(self)
         name = declare(self, 'scenario', '', 'scenario name (config/scenarios/<name>.yaml) '
@@ -216,13 +216,21 @@ def _event_msg(time_ns: int, event):
     return wrench_msg(time_ns, topics.WORLD_FRAME, event.force_n, (0.0, 0.0, 0.0))
 
 
-def _run(node: ScenarioPlayer, executor, stop) -> int:
+def start(node: ScenarioPlayer, executor, stop) -> bool:
+    """Wait for the subscribers, then deliver the program (lockstep) or start its clock
+    (realtime); False if they did not match (or a stop was requested first)."""
     if not node.wait_for_subscribers(executor, stop):
-        return 0 if stop else 1
+        return False
     if node.mode == 'lockstep':
         node.publish_all_stamped()
     else:
         node.start_realtime()
+    return True
+
+
+def _run(node: ScenarioPlayer, executor, stop) -> int:
+    if not start(node, executor, stop):
+        return 0 if stop else 1
     return spin_until_stopped(node, executor, stop)
 
 

@@ -101,7 +101,7 @@ import time
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Callable, Optional
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -298,14 +298,19 @@ class _Topic:
         self.node.record(self, data, info)
         # Take the backlog of this subscription here: one executor wait per
         # message costs more than recording it (the wait set is rebuilt).
+        self.take(_TAKE_BURST)
+
+    def take(self, limit: int) -> int:
+        """Record up to ``limit`` messages already received, without the executor; how many."""
         handle = self.subscription.handle
         msg_type = self.subscription.msg_type
-        for _ in range(_TAKE_BURST):
+        for count in range(limit):
             with handle:
                 taken = handle.take_message(msg_type, True)
             if taken is None:
-                return
+                return count
             self.node.record(self, taken[0], taken[1])
+        return limit
 
 
 def _declare_string_list(node: Node, name: str, default: list[str], description: str):
@@ -324,10 +329,17 @@ class BagRecorderNode(Node):
     ----------
     cli : argparse.Namespace
         Parsed command line; its values are the parameters' defaults.
+    polled : bool
+        Not spun by an executor: its host calls :meth:`take_backlog` and the
+        :attr:`duties` (in one process with the nodes it records, where the
+        EventsExecutor cannot hand a raw message its info, and a second
+        executor's thread would hold the interpreter lock from them).
+    **kwargs
+        For rclpy's ``Node`` (``cli_args``).
     """
 
-    def __init__(self, cli: argparse.Namespace):
-        super().__init__(NODE_NAME)
+    def __init__(self, cli: argparse.Namespace, polled: bool = False, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
         output = declare(self, 'output', cli.output or '',
                          'bag directory to create (new or empty); empty = '
                          'rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory')
@@ -392,10 +404,15 @@ class BagRecorderNode(Node):
         for name, type_name in typed:
             self._subscribe(name, type_name, recording_qos(self.queue_depth))
         # An idle stream still gets its open chunk finished within the interval.
-        self.create_timer(flush_interval_s, self.writer.flush, clock=STEADY_CLOCK)
+        #: (period s, duty): what the recorder's timers call; a polled recorder's
+        #: host calls them instead (quad_sim.nodes.container).
+        self.duties = [(flush_interval_s, self.writer.flush)]
         if self.record_all or self._wanted_untyped:
-            self.create_timer(DISCOVERY_PERIOD_S, self.discover, clock=STEADY_CLOCK)
+            self.duties.append((DISCOVERY_PERIOD_S, self.discover))
             self.discover()
+        if not polled:
+            for period_s, duty in self.duties:
+                self.create_timer(period_s, duty, clock=STEADY_CLOCK)
         self._started = time.monotonic()
         self._cpu_started = time.process_time()
         self._wall_s = 0.0
@@ -507,13 +524,25 @@ class BagRecorderNode(Node):
         self.writer.add_topic(topic.name, topic.type_name, offers)
         topic.declared = True
 
-    def drain(self, executor) -> None:
-        """Take what DDS already delivered (after a stop request)."""
+    def take_backlog(self) -> int:
+        """Record every message the subscriptions hold now (a polled recorder); how many."""
+        taken = 0
+        for topic in list(self.topics.values()):
+            while (count := topic.take(_TAKE_BURST)):
+                taken += count
+        return taken
+
+    def drain(self, executor=None) -> None:
+        """Take what DDS already delivered (after a stop request); polled without ``executor``."""
         deadline = time.monotonic() + _DRAIN_LIMIT_S
         idle = 0
         while idle < _DRAIN_IDLE_WAITS and time.monotonic() < deadline:
             before = self.message_count
-            executor.spin_once(timeout_sec=_DRAIN_WAIT_S)
+            if executor is None:
+                time.sleep(_DRAIN_WAIT_S)
+                self.take_backlog()
+            else:
+                executor.spin_once(timeout_sec=_DRAIN_WAIT_S)
             idle = idle + 1 if self.message_count == before else 0
 
     @property
@@ -548,15 +577,27 @@ class BagRecorderNode(Node):
         }
 
 
-def _run(node: BagRecorderNode, executor, stop) -> int:
-    try:
+def record(node: BagRecorderNode, executor, stop) -> int:
+    """Record until ``stop`` is true, then take what is left and close the bag; exit code."""
+    def until_stopped() -> None:
         while not stop:
             executor.spin_once(timeout_sec=0.1)
             # Let messages gather: each wake-up costs more than the messages it takes.
             time.sleep(_BATCH_SLEEP_S)
         node.drain(executor)
+    return finish_bag(node, until_stopped)
+
+
+def finish_bag(node: BagRecorderNode, work: Callable[[], None]) -> int:
+    """Run ``work`` (the recording and its drain), then close the bag; exit code.
+
+    A failed write (disk full, directory removed under us) is one error line
+    and exit code 1; the bag is closed either way, readable up to there.
+    """
+    try:
+        work()
         node.close()
-    except OSError as err:  # disk full, directory removed under us
+    except OSError as err:
         print(f'bag_record: error: writing {node.writer.bag_dir} failed: {err}',
               file=sys.stderr, flush=True)
         return 1
@@ -592,14 +633,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def parse_command_line(args: list[str]) -> argparse.Namespace:
+    """``bag_record``'s options from ``args`` (no program name, no ROS arguments)."""
+    cli = build_parser().parse_args(args)
+    cli.topics = list(cli.topics) + list(cli.positional_topics)
+    return cli
+
+
 def main(args: Optional[list[str]] = None) -> int:
     """Entry point of ``bag_record``; returns the exit status."""
     argv = list(sys.argv if args is None else ['bag_record', *args])
-    cli = build_parser().parse_args(remove_ros_args(argv)[1:])
-    cli.topics = list(cli.topics) + list(cli.positional_topics)
+    cli = parse_command_line(remove_ros_args(argv)[1:])
     # The EventsExecutor fails on raw subscriptions that take message info
     # (SystemError in rclpy 7.1.6): the recorder keeps the classic executor.
-    return run_node(lambda: BagRecorderNode(cli), argv, spin=_run,
+    return run_node(lambda: BagRecorderNode(cli), argv, spin=record,
                     executor_factory=SingleThreadedExecutor)
 
 
