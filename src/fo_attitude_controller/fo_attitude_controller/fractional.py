@@ -128,7 +128,6 @@ from typing import Sequence
 
 import numba
 import numpy as np
-from scipy import signal
 
 from fo_attitude_controller.kernel import (FRACTION_GL, FRACTION_NONE, FRACTION_SOS,
                                            MAX_INTEGER_STEPS, MAX_SECTIONS, operator_dtype)
@@ -500,12 +499,57 @@ def tustin_zpk(zeros, poles, gain: float, dt_s: float,
     return z_d, p_d, k_d
 
 
+def real_zpk2sos(zeros, poles, gain: float) -> np.ndarray:
+    """Second-order sections of a digital zpk whose zeros and poles are all real.
+
+    ``scipy.signal.zpk2sos(zeros, poles, gain)`` (pairing ``'nearest'``),
+    step for step, for the case the Oustaloup designs have: as many zeros as
+    poles, all real. Written here because importing ``scipy.signal`` costs
+    about 1 s of every process's start-up, more than the rest of the
+    attitude controller's set-up; ``test_fractional.py`` holds the two equal,
+    to the last bit, over a sweep of designs.
+
+    The pairing: an odd count gets one pole and one zero at 0; then, from the
+    last section to the first, the two poles closest to the unit circle are
+    paired with the two zeros nearest the first of them, and the gain goes
+    into the first section's numerator.
+
+    Returns
+    -------
+    sos : ndarray, shape (sections, 6)
+        ``[b0, b1, b2, 1, a1, a2]`` per section.
+    """
+    z = np.asarray(zeros, dtype=float)
+    p = np.asarray(poles, dtype=float)
+    if z.shape != p.shape or z.ndim != 1 or len(z) == 0:
+        raise FractionalOperatorError('real_zpk2sos needs as many real zeros as poles (>= 1)')
+    if len(p) % 2:
+        z, p = np.append(z, 0.0), np.append(p, 0.0)
+    z, p = np.sort(z), np.sort(p)
+    sos = np.zeros((len(p) // 2, 6))
+    for section in range(len(sos) - 1, -1, -1):
+        pair = []
+        for _ in range(2):
+            worst = int(np.argmin(np.abs(1.0 - np.abs(p))))
+            pair.append(p[worst])
+            p = np.delete(p, worst)
+        near = []
+        for _ in range(2):
+            nearest = int(np.argsort(np.abs(z - pair[0]))[0])
+            near.append(z[nearest])
+            z = np.delete(z, nearest)
+        sos[section, :3] = np.poly(near)
+        sos[section, 3:] = np.poly(pair)
+    sos[0, :3] *= gain
+    return sos
+
+
 @functools.lru_cache(maxsize=256)
 def _oustaloup_sos(order: float, dt_s: float, band_rad_s: tuple[float, float], n: int,
                    prewarp_rad_s: float | None) -> np.ndarray:
     """The sections of an Oustaloup design (cached: the tuner designs the same orders again)."""
     z, p, k = oustaloup_zpk(order, *band_rad_s, n)
-    sos = signal.zpk2sos(*tustin_zpk(z, p, k, dt_s, prewarp_rad_s))
+    sos = real_zpk2sos(*tustin_zpk(z, p, k, dt_s, prewarp_rad_s))
     sos.flags.writeable = False
     return sos
 
@@ -531,7 +575,7 @@ class OustaloupOperator(FractionalOperator):
 
     Notes
     -----
-    The sections (``scipy.signal.zpk2sos``, computed once) are run by
+    The sections (:func:`real_zpk2sos`, computed once) are run by
     :func:`operator_step` in transposed direct form II: per step, per
     section, ``y = b0 x + s1; s1 = b1 x - a1 y + s2; s2 = b2 x - a2 y``.
     """

@@ -10,7 +10,7 @@ from scipy.special import erfcx, gamma
 from fo_attitude_controller.fractional import (
     DEFAULT_GL_MEMORY_S, BackwardDifference, BackwardEulerIntegrator, ChainOperator,
     FractionalOperatorError, GrunwaldLetnikovOperator, Identity, OustaloupOperator,
-    gl_weights, make_operator, oustaloup_zpk)
+    gl_weights, make_operator, oustaloup_zpk, real_zpk2sos, tustin_zpk)
 
 METHODS = ('oustaloup', 'grunwald_letnikov')
 SHIPPED_RATE_HZ = 500.0
@@ -354,3 +354,20 @@ def test_invalid_operator_requests_are_rejected(call, match):
     with pytest.raises(FractionalOperatorError, match=match):
         call()
     assert issubclass(FractionalOperatorError, ValueError)
+
+
+@pytest.mark.parametrize('band_rad_s', [(1e-3, 5e3), (1e-2, 1e3)])
+@pytest.mark.parametrize('dt_s, prewarp_rad_s', [(0.002, None), (0.002, 30.0), (0.01, None)])
+def test_real_zpk2sos_is_scipy_s_zpk2sos_to_the_last_bit(band_rad_s, dt_s, prewarp_rad_s):
+    """The sections the operators run are the ones scipy.signal would design."""
+    for order in np.linspace(-0.95, 0.95, 14):          # even count: 0 is not among them
+        for n in (1, 2, 5, 8, 20):
+            z, p, k = tustin_zpk(*oustaloup_zpk(order, *band_rad_s, n), dt_s, prewarp_rad_s)
+            np.testing.assert_array_equal(real_zpk2sos(z, p, k), signal.zpk2sos(z, p, k))
+
+
+def test_real_zpk2sos_refuses_what_it_does_not_cover():
+    with pytest.raises(FractionalOperatorError, match='as many real zeros as poles'):
+        real_zpk2sos([0.5], [0.1, 0.2], 1.0)
+    with pytest.raises(FractionalOperatorError, match='as many real zeros as poles'):
+        real_zpk2sos([], [], 1.0)
