@@ -1,14 +1,21 @@
 #!/usr/bin/env python3
-"""Benchmark: the lockstep ROS run, executors compared, where the time goes (not a test).
+"""Benchmark: the lockstep ROS run, its wirings compared, where the time goes (not a test).
 
-1. Real-time factor of ``run_scenario SCENARIO`` (every node its own process,
-   the recorder on, default rates: 500 Hz odometry and attitude, 100 Hz
-   position and estimator), start-up excluded (the simulator's ticking wall
-   time) and included (the whole command), with ``QUAD_EXECUTOR=events``
-   (rclpy's EventsExecutor, the default) and ``QUAD_EXECUTOR=single``
-   (SingleThreadedExecutor), alternated ``--repeats`` times in this
-   invocation; the best of each and the ratio.
-2. One more run with ``QUAD_PROFILE_DIR`` set: per node, the share of its
+1. Real-time factor of ``run_scenario SCENARIO`` (the recorder on, default
+   rates: 500 Hz odometry and attitude, 100 Hz position and estimator),
+   start-up excluded (the simulator's ticking wall time) and included (the
+   whole command), for each wiring, alternated ``--repeats`` times in this
+   invocation; the best of each and the ratios:
+
+   - ``composed``: ``--compose``, every node in one process under one
+     executor (:mod:`quad_sim.nodes.container`);
+   - ``multi-process``: every node its own process (the default);
+   - ``clock topic``: the same with ``QUAD_CLOCK_TOPIC=1``, every lockstep
+     node's clock on rclpy's ``/clock`` subscription (500 deliveries a second
+     to each; the wiring before their clocks followed their ticks);
+   - ``single executor``: the same with ``QUAD_EXECUTOR=single``
+     (SingleThreadedExecutor instead of rclpy's EventsExecutor).
+2. One more multi-process run with ``QUAD_PROFILE_DIR`` set: per node, the share of its
    wall time spent waiting in the executor (``spin_once``: the wait, and the
    take and deserialization of typed messages, which rclpy does in C++; for
    the recorder, on the SingleThreadedExecutor, its wait set and its 2 ms
@@ -16,8 +23,9 @@
    publishing (serialization + DDS write), building message objects, and in
    the node's own Python code (callbacks, control math).
 3. CPU per tick: each process's CPU time (``/proc``, all threads) while the
-   best EventsExecutor run ticked, per tick, and what that allows on this
-   machine's cores even if the chain never waited (the CPU bound).
+   best multi-process and composed runs ticked, per tick, and what that
+   allows on this machine's cores even if the chain never waited (the CPU
+   bound).
 4. The physical floor: round-trip time of one message between two rclpy
    processes here, the CPU one delivery costs at 500 Hz, and, without ROS,
    what waking an idle process costs (``bench/roundtrip.py``, ``--stream
@@ -46,12 +54,23 @@ import benchlib  # noqa: E402
 CATEGORIES = ('waiting', 'publish', 'message objects', 'node code')
 
 
-def rtf_run(name: str, duration_s: float, executor: str, root: Path, tag: str,
+#: wiring -> (environment, run_scenario arguments)
+WIRINGS = {
+    'composed': ({}, ('--compose',)),
+    'multi-process': ({}, ()),
+    'clock topic': ({'QUAD_CLOCK_TOPIC': '1'}, ()),
+    'single executor': ({'QUAD_EXECUTOR': 'single'}, ()),
+}
+
+
+def rtf_run(name: str, duration_s: float, wiring: str, root: Path, tag: str,
             profile_dir: Path | None = None) -> dict:
-    env = {'QUAD_EXECUTOR': executor}
+    env, args = WIRINGS[wiring]
+    env = dict(env)
     if profile_dir is not None:
         env['QUAD_PROFILE_DIR'] = str(profile_dir)
-    run = benchlib.run_scenario(name, root / tag, duration_s, env=env, sample_period_s=0.5)
+    run = benchlib.run_scenario(name, root / tag, duration_s, env=env, sample_period_s=0.5,
+                                extra_args=args)
     if run.returncode != 0:
         print(run.stdout[-3000:], file=sys.stderr)
         raise SystemExit(f'bench_lockstep: run_scenario failed (exit {run.returncode})')
@@ -96,34 +115,43 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('scenario', nargs='?', default='constant_mass')
     parser.add_argument('--duration', type=float, default=10.0, help='simulated s per run')
-    parser.add_argument('--repeats', type=int, default=2, help='runs per executor')
+    parser.add_argument('--repeats', type=int, default=2, help='runs per wiring')
     parser.add_argument('--json', type=Path, help='write the figures here')
     args = parser.parse_args(argv)
     result = {'scenario': args.scenario, 'duration_s': args.duration, 'runs': {}}
     with tempfile.TemporaryDirectory(prefix='quad_lockstep_') as tmp:
         root = Path(tmp)
-        runs = {'events': [], 'single': []}
+        runs = {wiring: [] for wiring in WIRINGS}
         for i in range(args.repeats):
-            for executor in ('events', 'single'):
-                runs[executor].append(rtf_run(args.scenario, args.duration, executor, root,
-                                              f'{executor}{i}'))
+            for wiring in WIRINGS:
+                runs[wiring].append(rtf_run(args.scenario, args.duration, wiring, root,
+                                            f'{wiring.replace(" ", "_")}{i}'))
         best = {k: max(v, key=lambda r: r['rtf']) for k, v in runs.items()}
         result['runs'] = runs
         result['best'] = best
-        result['events_over_single'] = best['events']['rtf'] / best['single']['rtf']
+        rtf = {k: v['rtf'] for k, v in best.items()}
+        result['ratios'] = ratios = {
+            'ticks_over_clock_topic': rtf['multi-process'] / rtf['clock topic'],
+            'composed_over_multi_process': rtf['composed'] / rtf['multi-process'],
+            'events_over_single': rtf['multi-process'] / rtf['single executor']}
         print(f'{args.scenario}, fo_ib, {args.duration:g} s simulated, recorder on, '
-              f'best of {args.repeats} per executor (alternated)')
-        print(f'{"executor":<10}{"RTF ticking":>12}{"RTF incl. start-up":>20}{"ticks/s":>9}'
+              f'best of {args.repeats} per wiring (alternated)')
+        print(f'{"wiring":<16}{"RTF ticking":>12}{"RTF incl. start-up":>20}{"ticks/s":>9}'
               f'{"missed":>8}   all runs (RTF ticking)')
-        for executor, r in best.items():
-            print(f'{executor:<10}{r["rtf"]:>12.2f}{r["rtf_with_startup"]:>20.2f}'
+        for wiring, r in best.items():
+            print(f'{wiring:<16}{r["rtf"]:>12.2f}{r["rtf_with_startup"]:>20.2f}'
                   f'{r["ticks_per_s"]:>9.0f}{r["missed_deadlines"]:>8}   '
-                  + ', '.join(f'{x["rtf"]:.2f}' for x in runs[executor]))
-        print(f'EventsExecutor / SingleThreadedExecutor: {result["events_over_single"]:.2f}x')
+                  + ', '.join(f'{x["rtf"]:.2f}' for x in runs[wiring]))
+        print(f'multi-process, clocks on their ticks / on /clock: '
+              f'{ratios["ticks_over_clock_topic"]:.2f}x')
+        print(f'composed / multi-process: {ratios["composed_over_multi_process"]:.2f}x')
+        print(f'EventsExecutor / SingleThreadedExecutor (multi-process): '
+              f'{ratios["events_over_single"]:.2f}x')
 
         profile_dir = root / 'profiles'
         profile_dir.mkdir()
-        prof = rtf_run(args.scenario, args.duration, 'events', root, 'profiled', profile_dir)
+        prof = rtf_run(args.scenario, args.duration, 'multi-process', root, 'profiled',
+                       profile_dir)
         result['profiled_run'] = prof
         print(f'\nwhere the time goes (cProfile in every node, EventsExecutor; the profiler '
               f'slows the run to RTF {prof["rtf"]:.2f}):')
@@ -136,18 +164,24 @@ def main(argv=None) -> int:
                                                for k in CATEGORIES) + f'{c["total"]:>9.1f}')
         result['profile'] = shares
 
-    ev = best['events']
-    total_ms = sum(ev['cpu_ms_per_tick'].values())
     cores = len(os.sched_getaffinity(0))
-    result['cpu_ms_per_tick_total'] = total_ms
-    result['cpu_bound_rtf'] = cores * 2.0 / total_ms
-    print('\nCPU per tick while ticking (best EventsExecutor run, /proc CPU time of each '
-          'process, user + system, all threads):')
-    for name, ms in sorted(ev['cpu_ms_per_tick'].items(), key=lambda kv: -kv[1]):
-        print(f'  {name:<22}{ms:6.3f} ms/tick  ({ev["cpu_cores"][name]:.2f} cores)')
-    print(f'  {"all processes":<22}{total_ms:6.3f} ms/tick -> on {cores} cores at most '
-          f'{cores / total_ms * 1e3:.0f} ticks/s = RTF {result["cpu_bound_rtf"]:.2f} '
-          f'even if the chain never waited')
+    for wiring in ('multi-process', 'composed'):
+        ev = best[wiring]
+        total_ms = sum(ev['cpu_ms_per_tick'].values())
+        if wiring == 'composed':
+            # The nodes share one interpreter: the container's own CPU is the bound.
+            bound_ms, usable, what = ev['cpu_ms_per_tick']['node_container'], 1, 'the container'
+        else:
+            bound_ms, usable, what = total_ms, cores, 'all processes'
+        result.setdefault('cpu_ms_per_tick_total', {})[wiring] = total_ms
+        result.setdefault('cpu_bound_rtf', {})[wiring] = usable * 2.0 / bound_ms
+        print(f'\nCPU per tick while ticking (best {wiring} run, /proc CPU time of each '
+              'process, user + system, all threads):')
+        for name, ms in sorted(ev['cpu_ms_per_tick'].items(), key=lambda kv: -kv[1]):
+            print(f'  {name:<22}{ms:6.3f} ms/tick  ({ev["cpu_cores"][name]:.2f} cores)')
+        print(f'  {"all processes":<22}{total_ms:6.3f} ms/tick; {what} on {usable} core'
+              f'{"s" * (usable != 1)}: at most {usable / bound_ms * 1e3:.0f} ticks/s = RTF '
+              f'{result["cpu_bound_rtf"][wiring]:.2f} even if the chain never waited')
 
     result['roundtrip'] = rt = roundtrip()
     print(f'\nphysical floor: Float64 round trip between two rclpy processes '

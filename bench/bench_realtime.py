@@ -1,12 +1,13 @@
 #!/usr/bin/env python3
 """Benchmark: realtime mode, the attitude loop's period jitter and latency (not a test).
 
-Two ``run_scenario SCENARIO --mode realtime --duration 60`` in one
-invocation (every node its own process on wall-clock timers, the recorder
-on): first under the normal scheduler (the baseline), then with
+Three ``run_scenario SCENARIO --mode realtime --duration 60`` in one
+invocation (on wall-clock timers, the recorder on): every node its own
+process under the normal scheduler (the baseline), then with
 ``--rt-priority 50`` (the simulator, controllers and estimator under
 SCHED_FIFO, :mod:`quad_common.scheduling`; where that is not permitted the
-nodes say so and the second run is marked "NOT APPLIED").
+nodes say so and the second run is marked "NOT APPLIED"), then
+``--compose`` (every node in one process, one executor, normal scheduler).
 From the bag (the attitude node stamps each ``/quad/wrench_cmd`` with the
 wall time its 500 Hz timer fired; the recorder stores each message's DDS
 source timestamp as ``publish_time`` and its reception as ``log_time``):
@@ -92,9 +93,11 @@ def analyse(bag_dir: Path) -> dict:
             'odom_transport_ms': percentiles(transport_ms)}
 
 
-def fly_and_analyse(scenario: str, duration_s: float, rt_priority: int) -> dict:
-    """One realtime run (``--rt-priority`` when > 0) and its figures."""
+def fly_and_analyse(scenario: str, duration_s: float, rt_priority: int,
+                    compose: bool = False) -> dict:
+    """One realtime run (``--rt-priority`` when > 0; ``--compose``) and its figures."""
     extra = ('--rt-priority', str(rt_priority)) if rt_priority else ()
+    extra += ('--compose',) if compose else ()
     with tempfile.TemporaryDirectory(prefix='quad_realtime_') as tmp:
         run = benchlib.run_scenario(scenario, Path(tmp) / 'run', duration_s, mode='realtime',
                                     sample_period_s=1.0, extra_args=extra)
@@ -151,7 +154,13 @@ def main(argv=None) -> int:
                  'normal scheduler)')
         print_result(args.scenario, args.duration, label, fifo)
         ratio = results['normal']['jitter_ms']['p99'] / fifo['jitter_ms']['p99']
-        print(f'p99 jitter, normal / SCHED_FIFO: {ratio:.1f}x')
+        print(f'p99 jitter, normal / SCHED_FIFO: {ratio:.1f}x\n')
+    results['composed'] = composed = fly_and_analyse(args.scenario, args.duration, 0,
+                                                     compose=True)
+    print_result(args.scenario, args.duration, 'composed (--compose: every node in one '
+                 'process, one executor), normal scheduler', composed)
+    print(f'p99 jitter, every node a process / composed (normal scheduler): '
+          f'{results["normal"]["jitter_ms"]["p99"] / composed["jitter_ms"]["p99"]:.1f}x')
     benchlib.write_json(args.json, results)
     return 0
 

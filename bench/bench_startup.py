@@ -1,11 +1,13 @@
-"""Benchmark: where a lockstep run's start-up goes, process by process.
+"""Benchmark: where a lockstep run's start-up goes, node by node, composed or not.
 
     . scripts/env.sh && python bench/bench_startup.py [SCENARIO] [--runs N] [--json FILE]
 
-Each run is ``run_scenario SCENARIO --duration 1 --no-report``: every node in
-its own process and the recorder on, as ``make run`` flies. These marks are
-taken from wall-clock time. The nodes' ROS log stamps are wall-clock time
-too, so the marks can be compared.
+Each run is ``run_scenario SCENARIO --duration 1 --no-report``, the recorder
+on: every node in its own process, as ``make run`` flies, and, alternated
+with it, ``--compose`` (every node in one process). These marks are taken
+from wall-clock time. The nodes' ROS log stamps are wall-clock time too, so
+the marks can be compared (composed, every node's lines are in the
+container's log, told apart by their logger names).
 
 - **invoke**: just before ``run_scenario`` is started. Every other time is
   counted from it.
@@ -19,7 +21,8 @@ too, so the marks can be compared.
   - **ready**: its "links matched: ready" line (the start barrier's flags).
     For the recorder it is "recording", for the player "published";
   - **CPU at tick 0**: its user + system CPU time when the simulator logs
-    "start barrier met". This is sampled from ``/proc`` every 20 ms.
+    "start barrier met". This is sampled from ``/proc`` every 20 ms (per
+    process: composed, the container's).
 - **tick 0**: the simulator's "start barrier met" line.
 
 It prints the median over the runs of each mark. It also prints the sum of
@@ -57,12 +60,12 @@ MARKS = {
 TICK0 = 'start barrier met'
 
 
-def log_times(path: Path, up: str, ready: str) -> dict:
-    """Wall times of a node log's first line and of its ``up`` and ``ready`` messages."""
+def log_times(path: Path, node: str, up: str, ready: str) -> dict:
+    """Wall times of a node's first log line and of its ``up`` and ``ready`` messages."""
     first = up_s = ready_s = None
     for line in path.read_text(errors='replace').splitlines():
         match = LOG_LINE.match(line)
-        if not match:
+        if not match or match.group(2).rsplit('.', 1)[-1] != node:
             continue
         t = float(match.group(1))
         message = match.group(3)
@@ -74,16 +77,23 @@ def log_times(path: Path, up: str, ready: str) -> dict:
     return {'first_s': first, 'up_s': up_s, 'ready_s': ready_s}
 
 
-def one_run(scenario: str, out: Path) -> dict:
+#: How a run starts its nodes -> run_scenario's extra arguments.
+WIRINGS = {'multi-process': (), 'composed': ('--compose',)}
+CONTAINER = 'node_container'
+
+
+def one_run(scenario: str, out: Path, wiring: str) -> dict:
     """One ``run_scenario``: the marks, relative to invoke, and each process's CPU at tick 0."""
     exe = ROOT / 'install' / 'quad_sim' / 'lib' / 'quad_sim' / 'run_scenario'
-    cmd = [str(exe), scenario, '--duration', '1', '--out', str(out), '--no-report']
+    cmd = [str(exe), scenario, '--duration', '1', '--out', str(out), '--no-report',
+           *WIRINGS[wiring]]
+    composed = wiring == 'composed'
     invoke = time.time()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     pids: dict = {}
     spawned = None
     cpu_at_tick0: dict = {}
-    sim_log = out / 'logs' / 'quad_sim.log'
+    sim_log = out / 'logs' / f'{CONTAINER if composed else "quad_sim"}.log'
     while proc.poll() is None:
         if not pids and (out / 'pids.json').exists():
             try:
@@ -104,14 +114,15 @@ def one_run(scenario: str, out: Path) -> dict:
         raise SystemExit(f'run_scenario exited with {proc.returncode}; logs in {out}/logs')
     nodes = {}
     for name, (up, ready) in MARKS.items():
-        path = out / 'logs' / f'{name}.log'
+        path = out / 'logs' / f'{CONTAINER if composed else name}.log'
         if path.exists():
-            marks = log_times(path, up, ready)
+            marks = log_times(path, name, up, ready)
             nodes[name] = {k: None if v is None else v - invoke for k, v in marks.items()}
-            nodes[name]['cpu_at_tick0_s'] = cpu_at_tick0.get(name)
+            nodes[name]['cpu_at_tick0_s'] = None if composed else cpu_at_tick0.get(name)
     tick0 = nodes['quad_sim']['ready_s']
     return {'spawned_s': None if spawned is None else spawned - invoke, 'tick0_s': tick0,
-            'orchestrator_cpu_at_tick0_s': cpu_at_tick0.get('run_scenario'), 'nodes': nodes}
+            'orchestrator_cpu_at_tick0_s': cpu_at_tick0.get('run_scenario'),
+            'container_cpu_at_tick0_s': cpu_at_tick0.get(CONTAINER), 'nodes': nodes}
 
 
 def _median(values) -> Optional[float]:
@@ -123,41 +134,54 @@ def _fmt(value: Optional[float]) -> str:
     return '-' if value is None else f'{value:.2f}'
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('scenario', nargs='?', default='constant_mass')
-    parser.add_argument('--runs', type=int, default=3)
-    parser.add_argument('--json', type=Path, help='also write the figures here')
-    args = parser.parse_args()
-    runs = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for i in range(args.runs):
-            runs.append(one_run(args.scenario, Path(tmp) / f'run{i}'))
+def summarise(runs: list[dict]) -> dict:
+    """The medians of one wiring's runs."""
     names = [n for n in MARKS if all(n in r['nodes'] for r in runs)]
     table = {n: {k: _median(r['nodes'][n][k] for r in runs)
                  for k in ('first_s', 'up_s', 'ready_s', 'cpu_at_tick0_s')} for n in names}
+    return {'spawned_s': _median(r['spawned_s'] for r in runs),
+            'tick0_s': _median(r['tick0_s'] for r in runs),
+            'tick0_all_s': [r['tick0_s'] for r in runs], 'nodes': table,
+            'node_cpu_at_tick0_s': sum(v['cpu_at_tick0_s'] or 0.0 for v in table.values())
+            + (_median(r['container_cpu_at_tick0_s'] for r in runs) or 0.0),
+            'orchestrator_cpu_at_tick0_s': _median(r['orchestrator_cpu_at_tick0_s']
+                                                   for r in runs) or 0.0}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('scenario', nargs='?', default='constant_mass')
+    parser.add_argument('--runs', type=int, default=3, help='runs per wiring (alternated)')
+    parser.add_argument('--json', type=Path, help='also write the figures here')
+    args = parser.parse_args()
+    runs = {wiring: [] for wiring in WIRINGS}
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(args.runs):
+            for wiring in WIRINGS:
+                runs[wiring].append(one_run(args.scenario, Path(tmp) / f'{wiring}{i}', wiring))
     cores = os.cpu_count() or 1
-    cpu_total = sum(v['cpu_at_tick0_s'] or 0.0 for v in table.values())
-    orchestrator_cpu = _median(r['orchestrator_cpu_at_tick0_s'] for r in runs) or 0.0
-    figures = {'scenario': args.scenario, 'runs': args.runs,
-               'spawned_s': _median(r['spawned_s'] for r in runs),
-               'tick0_s': _median(r['tick0_s'] for r in runs),
-               'tick0_all_s': [r['tick0_s'] for r in runs],
-               'nodes': table, 'node_cpu_at_tick0_s': cpu_total,
-               'orchestrator_cpu_at_tick0_s': orchestrator_cpu, 'cores': cores,
+    figures = {'scenario': args.scenario, 'runs': args.runs, 'cores': cores,
                'machine': machine_facts()}
-    print(f'start-up of `run_scenario {args.scenario}` (lockstep, every node its own process, '
-          f'recorder on), median of {args.runs} runs; seconds from invoke')
-    print(f'{"process":<22}{"first log line":>15}{"up":>8}{"ready":>8}{"CPU at tick 0":>15}')
-    for name, v in table.items():
-        print(f'{name:<22}{_fmt(v["first_s"]):>15}{_fmt(v["up_s"]):>8}{_fmt(v["ready_s"]):>8}'
-              f'{_fmt(v["cpu_at_tick0_s"]):>15}')
-    print(f'{"run_scenario":<22}{"":>15}{"":>8}{"":>8}{_fmt(orchestrator_cpu):>15}')
-    print(f'every node spawned at {_fmt(figures["spawned_s"])} s; tick 0 at '
-          f'{_fmt(figures["tick0_s"])} s (runs: '
-          f'{", ".join(_fmt(t) for t in figures["tick0_all_s"])}); goal <= 3 s')
-    print(f'CPU spent before tick 0: {cpu_total + orchestrator_cpu:.2f} s, over {cores} cores '
-          f'at least {(cpu_total + orchestrator_cpu) / cores:.2f} s of wall time')
+    for wiring, wiring_runs in runs.items():
+        f = figures[wiring] = summarise(wiring_runs)
+        print(f'start-up of `run_scenario {args.scenario}` (lockstep, recorder on), '
+              f'{wiring}, median of {args.runs} runs; seconds from invoke')
+        print(f'{"node":<22}{"first log line":>15}{"up":>8}{"ready":>8}{"CPU at tick 0":>15}')
+        for name, v in f['nodes'].items():
+            print(f'{name:<22}{_fmt(v["first_s"]):>15}{_fmt(v["up_s"]):>8}'
+                  f'{_fmt(v["ready_s"]):>8}{_fmt(v["cpu_at_tick0_s"]):>15}')
+        if wiring == 'composed':
+            print(f'{"(node_container)":<22}{"":>15}{"":>8}{"":>8}'
+                  f'{_fmt(f["node_cpu_at_tick0_s"]):>15}')
+        print(f'{"run_scenario":<22}{"":>15}{"":>8}{"":>8}'
+              f'{_fmt(f["orchestrator_cpu_at_tick0_s"]):>15}')
+        cpu = f['node_cpu_at_tick0_s'] + f['orchestrator_cpu_at_tick0_s']
+        print(f'nodes spawned at {_fmt(f["spawned_s"])} s; tick 0 at {_fmt(f["tick0_s"])} s '
+              f'(runs: {", ".join(_fmt(t) for t in f["tick0_all_s"])}); goal <= 3 s')
+        print(f'CPU spent before tick 0: {cpu:.2f} s, over {cores} cores at least '
+              f'{cpu / cores:.2f} s of wall time\n')
+    print(f'tick 0, every node a process / composed: '
+          f'{figures["multi-process"]["tick0_s"] / figures["composed"]["tick0_s"]:.2f}x')
     write_json(args.json, figures)
 
 

@@ -174,14 +174,19 @@ class ScenarioRun:
     cpu_cores: dict = field(default_factory=dict)
 
 
+#: The log and the process the simulator runs in: its own, or ``--compose``'s container.
+SIMULATOR_PROCESSES = ('quad_sim', 'node_container')
+
+
 def _ticking(out_dir: Path) -> bool:
-    log = out_dir / 'logs' / 'quad_sim.log'
-    try:
-        text = log.read_text(errors='replace')
-    except OSError:
-        return False
-    # The simulator logs this once every peer is up, just before tick 0.
-    return 'start barrier met' in text
+    for name in SIMULATOR_PROCESSES:
+        try:
+            text = (out_dir / 'logs' / f'{name}.log').read_text(errors='replace')
+        except OSError:
+            continue
+        # The simulator logs this once every peer is up, just before tick 0.
+        return 'start barrier met' in text
+    return False
 
 
 def run_scenario(name: str, out_dir: Path, duration_s: float, controller: str = 'fo_ib',
@@ -209,7 +214,8 @@ def run_scenario(name: str, out_dir: Path, duration_s: float, controller: str = 
                 pids = {}
         if not pids:
             continue
-        sim_alive = rss_mib(pids.get('quad_sim', -1)) is not None
+        sim_pid = next((pids[n] for n in SIMULATOR_PROCESSES if n in pids), -1)
+        sim_alive = rss_mib(sim_pid) is not None
         if not sim_alive:
             continue
         sample = {n: rss_mib(p) for n, p in pids.items()}
@@ -230,7 +236,8 @@ def run_scenario(name: str, out_dir: Path, duration_s: float, controller: str = 
     for log in (out_dir / 'logs').glob('*.log'):
         for line in log.read_text(errors='replace').splitlines():
             if line.startswith('QUAD_SUMMARY '):
-                summaries[log.stem] = json.loads(line.split(' ', 1)[1])
+                summary = json.loads(line.split(' ', 1)[1])   # a container's: several
+                summaries[summary.get('node', log.stem)] = summary
     cpu_cores = {n: (cpu_end[n][1] - cpu_start[n][1]) / (cpu_end[n][0] - cpu_start[n][0])
                  for n in cpu_start if n in cpu_end and cpu_end[n][0] > cpu_start[n][0]}
     return ScenarioRun(out_dir, wall_s, proc.returncode, summaries, rss_start, rss_end,

@@ -85,19 +85,39 @@ def summary_rows(r: dict) -> list[tuple]:
                      f'ideal {_f(e["batch_vehicle_steps_per_s"])}',
                      f'{e["batch_realistic_vs_ideal"]:.2f}x', '>= 1,000,000 vehicle-steps/s'))
     ls = r['lockstep']['figures']
-    ev, st = ls['best']['events'], ls['best']['single']
-    rows.append(('lockstep ROS run, real-time factor, start-up excluded',
-                 f'{ev["rtf"]:.2f} (EventsExecutor)', f'{st["rtf"]:.2f} (SingleThreaded)',
-                 f'{ls["events_over_single"]:.2f}x', '>= 3x real time'))
-    rows.append(('lockstep ROS run, real-time factor, start-up included',
-                 f'{ev["rtf_with_startup"]:.2f}', f'{st["rtf_with_startup"]:.2f}',
-                 f'{ev["rtf_with_startup"] / st["rtf_with_startup"]:.2f}x', ''))
+    best, ratio = ls['best'], ls['ratios']
+    multi, clock = best['multi-process'], best['clock topic']
+    composed, single = best['composed'], best['single executor']
+    rows.append(('lockstep ROS run, every node a process, real-time factor (start-up '
+                 'excluded): node clocks on their ticks vs on /clock',
+                 f'{multi["rtf"]:.2f}', f'{clock["rtf"]:.2f} (on /clock)',
+                 f'{ratio["ticks_over_clock_topic"]:.2f}x', '>= 3x real time'))
+    rows.append(('lockstep ROS run, composed (--compose: one process, one executor), '
+                 'real-time factor (start-up excluded)', f'{composed["rtf"]:.2f}',
+                 f'{multi["rtf"]:.2f} (every node a process)',
+                 f'{ratio["composed_over_multi_process"]:.2f}x', '>= 10x real time'))
+    rows.append(('lockstep ROS run, every node a process: EventsExecutor vs '
+                 'SingleThreadedExecutor, real-time factor', f'{multi["rtf"]:.2f}',
+                 f'{single["rtf"]:.2f} (SingleThreaded)', f'{ratio["events_over_single"]:.2f}x',
+                 ''))
+    rows.append(('lockstep ROS run, real-time factor, start-up included: composed vs every '
+                 'node a process', f'{composed["rtf_with_startup"]:.2f}',
+                 f'{multi["rtf_with_startup"]:.2f}',
+                 f'{composed["rtf_with_startup"] / multi["rtf_with_startup"]:.2f}x', ''))
+    su = r.get('startup', {}).get('figures')
+    if su:
+        rows.append(('start-up: run_scenario invoked to tick 0 (s, median), composed vs every '
+                     'node a process', f'{su["composed"]["tick0_s"]:.2f}',
+                     f'{su["multi-process"]["tick0_s"]:.2f}',
+                     f'{su["multi-process"]["tick0_s"] / su["composed"]["tick0_s"]:.2f}x '
+                     'faster', '<= 3 s'))
     rt_floor = ls['roundtrip']
     rows.append(('one message round trip between 2 rclpy processes (us, median)',
                  _f(rt_floor['median_us']), '2,000 us tick', f'{rt_floor["median_us"] / 2000:.2f}'
                  ' of a tick', 'floor of the lockstep chain'))
     rts = r['realtime']['figures']
-    for key, name in (('normal', 'normal scheduler'), ('fifo', '--rt-priority 50 (SCHED_FIFO)')):
+    for key, name in (('normal', 'normal scheduler'), ('fifo', '--rt-priority 50 (SCHED_FIFO)'),
+                      ('composed', 'composed (--compose), normal scheduler')):
         rt = rts.get(key)
         if rt is None:
             continue
@@ -105,9 +125,10 @@ def summary_rows(r: dict) -> list[tuple]:
             name = '--rt-priority 50 NOT APPLIED (not permitted)'
         j = rt['jitter_ms']
         base = rts['normal']['jitter_ms']['p99']
+        baseline = 'multi-process, normal scheduler' if key == 'composed' else 'normal scheduler'
         rows.append((f'realtime, {name}: attitude period jitter p50 / p99 / max (ms)',
                      f'{j["p50"]:.3f} / {j["p99"]:.3f} / {j["max"]:.2f}',
-                     '2 ms period' if key == 'normal' else f'normal scheduler p99 {base:.3f}',
+                     '2 ms period' if key == 'normal' else f'{baseline} p99 {base:.3f}',
                      f'p99 = {j["p99"] / 2:.2f} period' if key == 'normal'
                      else f'p99 {base / j["p99"]:.1f}x lower', 'p99 < 1 ms'))
         s2c = rt['state_to_command_ms']
@@ -273,7 +294,8 @@ def write_doc(results: dict, facts: dict, started: datetime.datetime, total_s: f
     out += [f'| {a} | {b} | {c} | {d} | {e} |' for a, b, c, d, e in rows]
     out += ['', tuning_full_sentence(), '']
     out += ['## Details', '']
-    for key in ('engine', 'controllers', 'attitude', 'lockstep', 'realtime', 'recorder',
+    for key in ('engine', 'controllers', 'attitude', 'lockstep', 'startup', 'realtime',
+                'recorder',
                 'tuning', 'campaign', 'versus'):
         if key not in results:      # a saved run from before the benchmark existed
             continue
@@ -319,6 +341,9 @@ def main(argv=None) -> int:
         results['lockstep'] = run('Lockstep ROS run', [
             'bench/bench_lockstep.py', 'constant_mass', '--duration', '4' if q else '10',
             '--repeats', '1' if q else '2'], j / 'lockstep.json')
+        results['startup'] = run('Start-up', [
+            'bench/bench_startup.py', 'constant_mass', '--runs', '1' if q else '3'],
+            j / 'startup.json')
         results['realtime'] = run('Realtime mode', [
             'bench/bench_realtime.py', 'constant_mass', '--duration', '10' if q else '60'],
             j / 'realtime.json')
