@@ -130,20 +130,29 @@ def main(argv=None) -> int:
         result['runs'] = runs
         result['best'] = best
         rtf = {k: v['rtf'] for k, v in best.items()}
+        # CPU per tick, all processes, mean over the wiring's runs: what a change of
+        # work per tick moves, where the real-time factor also moves with the
+        # machine's other load from run to run.
+        cpu = result['cpu_ms_per_tick_mean'] = {
+            k: sum(sum(r['cpu_ms_per_tick'].values()) for r in v) / len(v)
+            for k, v in runs.items()}
         result['ratios'] = ratios = {
+            'cpu_clock_topic_over_ticks': cpu['clock topic'] / cpu['multi-process'],
             'ticks_over_clock_topic': rtf['multi-process'] / rtf['clock topic'],
             'composed_over_multi_process': rtf['composed'] / rtf['multi-process'],
             'events_over_single': rtf['multi-process'] / rtf['single executor']}
         print(f'{args.scenario}, fo_ib, {args.duration:g} s simulated, recorder on, '
               f'best of {args.repeats} per wiring (alternated)')
         print(f'{"wiring":<16}{"RTF ticking":>12}{"RTF incl. start-up":>20}{"ticks/s":>9}'
-              f'{"missed":>8}   all runs (RTF ticking)')
+              f'{"missed":>8}{"CPU ms/tick":>13}   all runs (RTF ticking; CPU ms/tick)')
         for wiring, r in best.items():
             print(f'{wiring:<16}{r["rtf"]:>12.2f}{r["rtf_with_startup"]:>20.2f}'
-                  f'{r["ticks_per_s"]:>9.0f}{r["missed_deadlines"]:>8}   '
-                  + ', '.join(f'{x["rtf"]:.2f}' for x in runs[wiring]))
+                  f'{r["ticks_per_s"]:>9.0f}{r["missed_deadlines"]:>8}{cpu[wiring]:>13.3f}   '
+                  + ', '.join(f'{x["rtf"]:.2f}; {sum(x["cpu_ms_per_tick"].values()):.3f}'
+                              for x in runs[wiring]))
         print(f'multi-process, clocks on their ticks / on /clock: '
-              f'{ratios["ticks_over_clock_topic"]:.2f}x')
+              f'{ratios["ticks_over_clock_topic"]:.2f}x real-time factor, '
+              f'{ratios["cpu_clock_topic_over_ticks"]:.2f}x less CPU per tick')
         print(f'composed / multi-process: {ratios["composed_over_multi_process"]:.2f}x')
         print(f'EventsExecutor / SingleThreadedExecutor (multi-process): '
               f'{ratios["events_over_single"]:.2f}x')

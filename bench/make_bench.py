@@ -92,6 +92,12 @@ def summary_rows(r: dict) -> list[tuple]:
                  'excluded): node clocks on their ticks vs on /clock',
                  f'{multi["rtf"]:.2f}', f'{clock["rtf"]:.2f} (on /clock)',
                  f'{ratio["ticks_over_clock_topic"]:.2f}x', '>= 3x real time'))
+    if 'cpu_clock_topic_over_ticks' in ratio:
+        cpu = ls['cpu_ms_per_tick_mean']
+        rows.append(('lockstep ROS run, every node a process, CPU ms per tick (all processes, '
+                     'mean of the runs): node clocks on their ticks vs on /clock',
+                     f'{cpu["multi-process"]:.3f}', f'{cpu["clock topic"]:.3f} (on /clock)',
+                     f'{ratio["cpu_clock_topic_over_ticks"]:.2f}x less', ''))
     rows.append(('lockstep ROS run, composed (--compose: one process, one executor), '
                  'real-time factor (start-up excluded)', f'{composed["rtf"]:.2f}',
                  f'{multi["rtf"]:.2f} (every node a process)',
@@ -340,7 +346,7 @@ def main(argv=None) -> int:
             'bench/bench_attitude.py'] + (['--updates', '5000'] if q else []), None)
         results['lockstep'] = run('Lockstep ROS run', [
             'bench/bench_lockstep.py', 'constant_mass', '--duration', '4' if q else '10',
-            '--repeats', '1' if q else '2'], j / 'lockstep.json')
+            '--repeats', '1' if q else '3'], j / 'lockstep.json')
         results['startup'] = run('Start-up', [
             'bench/bench_startup.py', 'constant_mass', '--runs', '1' if q else '3'],
             j / 'startup.json')
