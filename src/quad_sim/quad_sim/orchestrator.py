@@ -26,9 +26,9 @@ What a run does (there is no ``launch`` here, so this is the launch file):
    (its start barrier). With ``--compose`` the same nodes, with the same
    parameters, run in one process instead (``node_container``,
    :mod:`quad_sim.nodes.container`; its log ``DIR/logs/node_container.log``):
-   it starts in a third of the time and flies about twice as fast, and the
-   bag is the same, byte for byte; only the container is supervised then,
-   and nothing can be restarted.
+   here it reached tick 0 in 2.4 s instead of 6.4 s and ticked about twice
+   as fast (docs/benchmarks.md), and the bag is the same, byte for byte;
+   only the container is supervised then, and nothing can be restarted.
 3. Shows the progress (:class:`Progress`: sim time, real-time factor, ETA)
    while the simulator flies the scenario's duration; it exits by itself at
    the end. Meanwhile it watches every node (below).
