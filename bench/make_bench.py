@@ -306,8 +306,10 @@ def write_doc(results: dict, facts: dict, started: datetime.datetime, total_s: f
         if key not in results:      # a saved run from before the benchmark existed
             continue
         r = results[key]
-        out += [f'### {r["label"]}', '', f'`{r["command"]}` ({r["wall_s"]:.0f} s)', '', '```',
-                r['stdout'], '```', '']
+        out += [f'### {r["label"]}', '', f'`{r["command"]}` ({r["wall_s"]:.0f} s)', '']
+        if r.get('note'):       # a benchmark re-run on its own after the invocation
+            out += [r['note'], '']
+        out += ['```', r['stdout'], '```', '']
     out += ['### Soak', '', soak_section()]
     out += ['## Reading the figures', '', (ROOT / 'bench' / 'NOTES.md').read_text().strip()
             if (ROOT / 'bench' / 'NOTES.md').exists() else '', '']

@@ -82,6 +82,15 @@ def test_the_composed_run_records_the_multi_process_run_s_bag(bags, composed_bag
         assert composed[topic] == messages, topic
 
 
+def test_a_composed_pid_run_flies_the_offline_engine_s_floats(tmp_path):
+    """pid: the position controller waits for no estimate, so its first tick shows
+    whether the player's setpoint was in before tick 0 (the composed settle is short)."""
+    result = run_scenario(tmp_path, SCENARIO, '--controller', 'pid', '--duration',
+                          str(DURATION_S), '--no-report', '--no-fail-on-criteria', '--compose')
+    assert result.returncode == 0, f'{result.stdout}\n{result.stderr}'
+    assert largest_engine_difference(tmp_path / 'bag', SCENARIO, 'pid', DURATION_S) <= 1e-9
+
+
 @pytest.fixture(scope='module')
 def two_runs(bags):
     return [odometry_messages(bag) for bag in bags]

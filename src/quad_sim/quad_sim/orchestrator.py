@@ -26,7 +26,7 @@ What a run does (there is no ``launch`` here, so this is the launch file):
    (its start barrier). With ``--compose`` the same nodes, with the same
    parameters, run in one process instead (``node_container``,
    :mod:`quad_sim.nodes.container`; its log ``DIR/logs/node_container.log``):
-   here it reached tick 0 in 2.4 s instead of 6.4 s and ticked about twice
+   here it reached tick 0 in 3.0 s instead of 7.3 s and ticked 2-2.5 times
    as fast (docs/benchmarks.md), and the bag is the same, byte for byte;
    only the container is supervised then, and nothing can be restarted.
 3. Shows the progress (:class:`Progress`: sim time, real-time factor, ETA)
@@ -996,7 +996,11 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
         watcher = RunWatcher(lease.domain_id, heartbeats, schedule.tick_ns,
                              lockstep=mode == 'lockstep', interrupt=interrupt)
         if compose:
-            from quad_sim.nodes.container import write_plan
+            from quad_sim.nodes.container import SETTLE_S, write_plan
+            sim = plans['quad_sim']
+            plans['quad_sim'] = NodePlan(sim.name, sim.package, sim.executable,
+                                         {**sim.params, 'start_barrier.settle_s': SETTLE_S},
+                                         sim.args)
             plan_path = write_plan(out_dir / 'plan.json', plans.values())
             processes[CONTAINER] = start_node(lease, 'quad_sim', CONTAINER, log_dir,
                                               args=[str(plan_path)])

@@ -148,8 +148,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('start_barrier.subscribers', [''],
               '<topic>=<count> for outputs (besides /quad/odom) that must match '
               'that many subscriptions before tick 0'),
-    # Short: the ready flags already prove each link at both ends (quad_common.readiness).
-    ParamSpec('start_barrier.settle_s', 0.1,
+    # Not shorter: no flag proves that the player's setpoints reached the position
+    # controller (at 0.1 s a pid run, whose position controller waits for no estimate,
+    # computed tick 0 without its setpoint and left the offline engine's floats).
+    ParamSpec('start_barrier.settle_s', 0.5,
               'wall time to wait after the barrier is met, s', 0.0, 60.0),
     ParamSpec('start_barrier.timeout_s', 60.0,
               'give up (exit 1) if the barrier is not met in this wall time, s', 0.1, 3600.0),
