@@ -44,7 +44,7 @@ import time
 from pathlib import Path
 from typing import Optional
 
-from benchlib import ROOT, cpu_s, machine_facts, write_json
+from benchlib import CONTAINER, ROOT, cpu_s, machine_facts, write_json
 
 #: A ROS log line: [LEVEL] [wall time s] [logger]: message.
 LOG_LINE = re.compile(r'^\[\w+\] \[(\d+\.\d+)\] \[([^\]]+)\]: (.*)$')
@@ -79,7 +79,6 @@ def log_times(path: Path, node: str, up: str, ready: str) -> dict:
 
 #: How a run starts its nodes -> run_scenario's extra arguments.
 WIRINGS = {'multi-process': (), 'composed': ('--compose',)}
-CONTAINER = 'node_container'
 
 
 def one_run(scenario: str, out: Path, wiring: str) -> dict:

@@ -174,8 +174,10 @@ class ScenarioRun:
     cpu_cores: dict = field(default_factory=dict)
 
 
+#: ``run_scenario --compose``'s one process (its log: logs/node_container.log).
+CONTAINER = 'node_container'
 #: The log and the process the simulator runs in: its own, or ``--compose``'s container.
-SIMULATOR_PROCESSES = ('quad_sim', 'node_container')
+SIMULATOR_PROCESSES = ('quad_sim', CONTAINER)
 
 
 def _ticking(out_dir: Path) -> bool:

@@ -54,6 +54,21 @@ def _string(text: str) -> bytes:
     return _LENGTH.pack(len(raw)) + raw
 
 
+def _check_encapsulation(data: bytes) -> None:
+    if data[:2] != b'\x00\x01':
+        raise CdrError(f'encapsulation {data[:4].hex()} is not little-endian CDR')
+
+
+def _header(time_ns: int, frame_id: str) -> bytearray:
+    """``std_msgs/Header`` (stamp, frame_id), the start of every stamped message's body."""
+    sec, nanosec = divmod(int(time_ns), 1_000_000_000)
+    return bytearray(_STAMP.pack(sec, nanosec)) + _string(frame_id)
+
+
+def _pad(body: bytearray, size: int) -> None:
+    body += b'\x00' * (_align(len(body), size) - len(body))
+
+
 def stamp_ns_of(data: bytes) -> int:
     """``header.stamp`` (ns) of any serialized message whose first field is a Header."""
     if len(data) < 12:
@@ -65,12 +80,10 @@ def stamp_ns_of(data: bytes) -> int:
 def encode_odometry(time_ns: int, frame_id: str, child_frame_id: str, position_m,
                     quaternion_xyzw, velocity_m_s, body_rates_rad_s) -> bytes:
     """Serialized ``nav_msgs/Odometry`` with zero covariances."""
-    sec, nanosec = divmod(int(time_ns), 1_000_000_000)
-    body = bytearray(_STAMP.pack(sec, nanosec))
-    body += _string(frame_id)
-    body += b'\x00' * (_align(len(body), 4) - len(body))
+    body = _header(time_ns, frame_id)
+    _pad(body, 4)
     body += _string(child_frame_id)
-    body += b'\x00' * (_align(len(body), 8) - len(body))
+    _pad(body, 8)
     body += _POSE.pack(*position_m, *quaternion_xyzw)
     body += bytes(_COVARIANCE_BYTES)
     body += _TWIST.pack(*velocity_m_s, *body_rates_rad_s)
@@ -93,8 +106,7 @@ def decode_odometry(data: bytes):
     Tuples of floats; the covariances are not read (nothing here uses them).
     Raises CdrError on bytes that are not an Odometry.
     """
-    if data[:2] != b'\x00\x01':
-        raise CdrError(f'encapsulation {data[:4].hex()} is not little-endian CDR')
+    _check_encapsulation(data)
     try:
         sec, nanosec = _STAMP.unpack_from(data, 4)
         if sec < 0 or nanosec >= 1_000_000_000:
@@ -113,15 +125,6 @@ def decode_odometry(data: bytes):
         raise CdrError(f'truncated Odometry: {len(data)} bytes, expected {end}')
     return (stamp_ns, frame_id, child_frame_id, pose[0:3], pose[3:7], twist[0:3],
             twist[3:6])
-
-
-def _header(time_ns: int, frame_id: str) -> bytearray:
-    sec, nanosec = divmod(int(time_ns), 1_000_000_000)
-    return bytearray(_STAMP.pack(sec, nanosec)) + _string(frame_id)
-
-
-def _pad(body: bytearray, size: int) -> None:
-    body += b'\x00' * (_align(len(body), size) - len(body))
 
 
 def encode_clock(time_ns: int) -> bytes:
@@ -144,8 +147,7 @@ def decode_wrench_stamped(data: bytes):
     The stamp is returned as its two fields, for the caller's own stamp
     check. Raises CdrError on bytes that are not a WrenchStamped.
     """
-    if data[:2] != b'\x00\x01':
-        raise CdrError(f'encapsulation {data[:4].hex()} is not little-endian CDR')
+    _check_encapsulation(data)
     try:
         sec, nanosec = _STAMP.unpack_from(data, 4)
         frame_id, offset = _read_string(data, 8)

@@ -320,6 +320,12 @@ MAX_RESTARTS = 3
 
 #: ``--compose``: the process every node of the run shares (quad_sim.nodes.container).
 CONTAINER = 'node_container'
+#: Its simulator's start-barrier settle time, s (0.5 between processes). Between
+#: processes the settle covers the player's setpoints still in flight to the position
+#: controller, which no ready flag proves; in one process the player published them
+#: before the barrier was met, and the settle's spins of the one executor hand them on
+#: in order.
+COMPOSED_SETTLE_S = 0.1
 
 #: Default ``--silence-timeout``, wall seconds.
 SILENCE_TIMEOUT_S = 10.0
@@ -385,8 +391,12 @@ def _ready_params(outputs: dict[str, int]) -> dict:
 def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: float,
              bag_dir: Path, estimator: str, watched: bool = True,
              rt_priority: int = 0, params_path: Optional[Path] = None,
-             conditions: str = DEFAULT_CONDITIONS, fuzzer: bool = False) -> list[NodePlan]:
+             conditions: str = DEFAULT_CONDITIONS, fuzzer: bool = False,
+             compose: bool = False) -> list[NodePlan]:
     """The processes of one run, in start order (recorder first).
+
+    ``compose``: the nodes will share one process (``node_container``), where the
+    simulator's start-barrier settle can be short (:data:`quad_sim.nodes.container.SETTLE_S`).
 
     ``fuzzer``: the start barrier also waits for the links of a fuzzer on
     the run's domain (test/test_fuzz.py: it publishes on every topic of
@@ -437,7 +447,8 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
         **fuzzer_publishers('quad_sim', fuzzer),
         'start_barrier.scenario_player': True,
         # Realtime too: the vehicle's clock starts when every node is up.
-        'start_barrier.realtime': mode == 'realtime', **fast}))
+        'start_barrier.realtime': mode == 'realtime', **fast,
+        **({'start_barrier.settle_s': COMPOSED_SETTLE_S} if compose else {})}))
     set_file = ('--ros-args', '--params-file', str(params_path or params_file(controller_set)))
     # Eq. (33)'s a from the commanded flows: the estimator listens to the player too.
     knows_flow = controller_set == 'fo_ib' and scenario.known_mass_rate == 'flow'
@@ -885,7 +896,7 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
     plans = {plan.name: plan for plan in plan_run(scenario, controller_set, mode, duration_s,
                                                   bag_dir, estimator, heartbeat_links,
                                                   rt_priority, params_path, conditions,
-                                                  fuzzer)}
+                                                  fuzzer, compose)}
     every_ticks = {'quad_sim': 1, 'attitude_controller': schedule.attitude_every_ticks,
                    'position_controller': schedule.position_every_ticks,
                    'mass_estimator': schedule.estimator_every_ticks}
@@ -996,11 +1007,7 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
         watcher = RunWatcher(lease.domain_id, heartbeats, schedule.tick_ns,
                              lockstep=mode == 'lockstep', interrupt=interrupt)
         if compose:
-            from quad_sim.nodes.container import SETTLE_S, write_plan
-            sim = plans['quad_sim']
-            plans['quad_sim'] = NodePlan(sim.name, sim.package, sim.executable,
-                                         {**sim.params, 'start_barrier.settle_s': SETTLE_S},
-                                         sim.args)
+            from quad_sim.nodes.container import write_plan
             plan_path = write_plan(out_dir / 'plan.json', plans.values())
             processes[CONTAINER] = start_node(lease, 'quad_sim', CONTAINER, log_dir,
                                               args=[str(plan_path)])

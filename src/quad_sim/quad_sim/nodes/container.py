@@ -64,12 +64,6 @@ SIMULATOR = 'quad_sim_node'
 #: After the simulator's loop: wall seconds in which the nodes answer its last tick
 #: (``run_scenario`` leaves separate processes as long: its ``DRAIN_S``).
 LAST_TICK_S = 0.2
-#: The simulator's start-barrier settle time here, s (0.5 between processes). Between
-#: processes it covers the player's setpoints still in flight to the position
-#: controller, which no ready flag proves; here the player published them into this
-#: process before the barrier was met, and the settle's spins of the one executor
-#: hand them on in order.
-SETTLE_S = 0.1
 #: The node that hosts the recorder's timers, and how often it takes its backlog, s.
 HOST_NODE = 'node_container'
 RECORDER_POLL_S = 0.002
