@@ -349,3 +349,41 @@ def test_bad_parameter_file_fails_at_start_naming_the_key(lease, tmp_path, line,
     assert node.process.wait(30) == 2, node.log()
     log = node.log()
     assert 'configuration error' in log and key in log and detail in log, log
+
+
+def test_ready_flag_waits_for_the_player_s_setpoints(lease, harness, tmp_path):
+    """``start_barrier.received``: matched links are not enough; the flag goes up once
+    the two setpoints a run planned have arrived, and its log said what it waited for."""
+    watcher = RosTestHarness(lease.domain_id, 'ready_watcher')
+    flags = watcher.watch_ready('position_controller')
+    node = start_node(lease, PACKAGE, EXECUTABLE, tmp_path,
+                      params={'controller': 'pid', 'nominal_mass_kg': 15.0,
+                              'start_barrier.received': [f'{topics.SETPOINT_POSE}=2']})
+    try:
+        assert harness.wait_matched(with_mass=False), node.log()
+        watcher.spin_for(1.0)
+        assert flags == [], node.log()
+        harness.pub_pose.publish(pose_setpoint_msg(t(0), (0.0, 0.0, 1.0)))
+        harness.spin_for(0.5)
+        watcher.spin_for(0.5)
+        assert flags == [], node.log()
+        harness.pub_pose.publish(pose_setpoint_msg(t(50), (0.0, 0.0, 2.0)))
+        assert watcher.spin_until(lambda: flags, 10.0), node.log()
+        assert flags == [True]
+        # Both are applied at their ticks: the first one at tick 0.
+        assert harness.run_ticks(range(1), lambda k: odom_at(t(k))), node.log()
+        assert thrust_of(harness.at('thrust', t(0))) > 15.0 * G
+    finally:
+        assert node.stop() == 0, node.log()
+        watcher.close()
+    assert 'links matched: ready' in node.log()
+
+
+def test_a_received_count_on_a_topic_the_node_does_not_take_is_refused(lease, tmp_path):
+    node = start_node(lease, PACKAGE, EXECUTABLE, tmp_path,
+                      params={'controller': 'pid', 'start_barrier.received': ['payload/drop=1']})
+    try:
+        assert node.wait_for_log(lambda text: 'never ready' in text, 30.0), node.log()
+    finally:
+        node.stop()
+    assert "start_barrier.received" in node.log() and "'payload/drop'" in node.log()

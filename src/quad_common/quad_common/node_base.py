@@ -192,6 +192,13 @@ class TickedNode(Node):
             '<topic>=<count> for subscribed topics that must match that many publishers '
             'before this node reports ready (default: each lockstep input, one)'),
             'start_barrier.publishers')
+        self.ready_received = parse_link_counts(declare(
+            self, 'start_barrier.received', [''],
+            '<topic>=<count> messages that must have arrived on a subscribed topic before '
+            'this node reports ready (lockstep: the scenario player\'s stamped setpoints, '
+            'which the first tick may need)'), 'start_barrier.received')
+        # Messages taken so far on those topics (create_subscription counts them).
+        self._received = dict.fromkeys(self.ready_received, 0)
         self.vehicle = load_vehicle(f'{config_dir}/vehicle.yaml' if config_dir else None)
         self.schedule = load_schedule(f'{config_dir}/schedule.yaml' if config_dir else None)
         #: What this node's inputs must stay within (quad_common.limits).
@@ -483,11 +490,20 @@ class TickedNode(Node):
         self._drain()
 
     def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
-        """rclpy's, also remembered by topic for the ``start_barrier.publishers`` check."""
+        """rclpy's, also remembered by topic for the ``start_barrier.publishers`` check;
+        on a ``start_barrier.received`` topic each message taken is counted."""
+        if topic in getattr(self, '_received', ()):    # (not yet set in Node's own set-up)
+            callback = self._counting(topic, callback)
         subscription = super().create_subscription(msg_type, topic, callback, qos_profile,
                                                    **kwargs)
         self._subscriptions_by_topic[topic] = subscription
         return subscription
+
+    def _counting(self, topic: str, callback: Callable[[Any], None]) -> Callable[[Any], None]:
+        def counted(msg) -> None:
+            callback(msg)
+            self._received[topic] += 1
+        return counted
 
     def _link_check(self) -> LinkCheck:
         check = LinkCheck()
@@ -506,6 +522,12 @@ class TickedNode(Node):
                                   f'this node publishes no lockstep output {topic!r} '
                                   f'(it has {sorted(self._outputs)})')
             check.expect_subscribers(topic, self._outputs[topic], count)
+        for topic, count in self.ready_received.items():
+            if topic not in self._subscriptions_by_topic:
+                raise ConfigError('parameters', 'start_barrier.received',
+                                  f'this node subscribes no {topic!r} (it has '
+                                  f'{sorted(self._subscriptions_by_topic)})')
+            check.expect_messages(topic, lambda topic=topic: self._received[topic], count)
         return check
 
     def _check_ready(self) -> None:

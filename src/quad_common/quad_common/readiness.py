@@ -14,11 +14,17 @@ publisher, its outputs have matched the subscriptions the run wires to
 them) and then publishes ``True`` once on the latched topic
 ``/quad/<node>/ready`` (``std_msgs/Bool``); the simulator's start barrier
 waits for the flag of every node it was told to expect.
+
+A matched link does not say that what was sent on it before has arrived.
+The scenario player publishes a lockstep run's setpoints (and flows) once,
+stamped, before tick 0; a node that needs them at its first tick counts
+them in too (``start_barrier.received``), so that its flag also means "the
+program is in".
 """
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 from quad_common.config import ConfigError
 
@@ -62,6 +68,7 @@ class LinkCheck:
     def __init__(self):
         self._inputs: list[tuple[str, object, int]] = []
         self._outputs: list[tuple[str, object, int]] = []
+        self._messages: list[tuple[str, Callable[[], int], int]] = []
 
     def expect_publishers(self, topic: str, subscription, count: int = 1) -> None:
         """``subscription`` must have matched at least ``count`` publishers."""
@@ -71,8 +78,13 @@ class LinkCheck:
         """``publisher`` must have matched at least ``count`` subscriptions."""
         self._outputs.append((topic, publisher, count))
 
+    def expect_messages(self, topic: str, received: Callable[[], int], count: int) -> None:
+        """``received()`` (messages taken on ``topic`` so far) must reach ``count``."""
+        self._messages.append((topic, received, count))
+
     def missing(self) -> Optional[str]:
-        """None when every link is matched at this end, else the first that is not."""
+        """None when every link is matched at this end (and every expected message
+        arrived), else the first that is not."""
         for topic, subscription, count in self._inputs:
             matched = subscription.get_publisher_count()
             if matched < count:
@@ -82,4 +94,8 @@ class LinkCheck:
             matched = publisher.get_subscription_count()
             if matched < count:
                 return f'{count} subscriptions of {topic} ({matched} matched)'
+        for topic, received, count in self._messages:
+            got = received()
+            if got < count:
+                return f'{count} messages on {topic} ({got} received)'
         return None

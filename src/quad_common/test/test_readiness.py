@@ -50,5 +50,20 @@ def test_link_check_counts_expected_publishers():
     assert check.missing() is None
 
 
+def test_link_check_waits_for_the_expected_messages():
+    """Matched links are not enough where the program must be in: the position
+    controller counts the player's setpoints before it reports ready."""
+    check = LinkCheck()
+    setpoints = Endpoint(1)
+    received = [0]
+    check.expect_publishers('setpoint/pose', setpoints)
+    check.expect_messages('setpoint/pose', lambda: received[0], 2)
+    assert check.missing() == '2 messages on setpoint/pose (0 received)'
+    received[0] = 1
+    assert check.missing() == '2 messages on setpoint/pose (1 received)'
+    received[0] = 3         # a resent setpoint counts again: at least is enough
+    assert check.missing() is None
+
+
 def test_ready_topic_is_in_the_node_namespace():
     assert ready_topic_of('attitude_controller') == 'attitude_controller/ready'
