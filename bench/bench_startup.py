@@ -3,8 +3,11 @@
     . scripts/env.sh && python bench/bench_startup.py [SCENARIO] [--runs N] [--json FILE]
 
 Each run is ``run_scenario SCENARIO --duration 1 --no-report``, the recorder
-on: every node in its own process, as ``make run`` flies, and, alternated
-with it, ``--compose`` (every node in one process). These marks are taken
+on, three ways, alternated: every node in its own process, as ``make run``
+flies (each forked from ``run_scenario``'s pre-imported fork server,
+:mod:`quad_sim.forkserver`); every node in its own process afresh
+(``QUAD_FORKSERVER=0``, the way before the fork server: an interpreter and
+its imports each); and ``--compose`` (every node in one process). These marks are taken
 from wall-clock time. The nodes' ROS log stamps are wall-clock time too, so
 the marks can be compared (composed, every node's lines are in the
 container's log, told apart by their logger names).
@@ -22,7 +25,7 @@ container's log, told apart by their logger names).
     For the recorder it is "recording", for the player "published";
   - **CPU at tick 0**: its user + system CPU time when the simulator logs
     "start barrier met". This is sampled from ``/proc`` every 20 ms (per
-    process: composed, the container's).
+    process: composed, the container's; forked, the fork server's apart).
 - **tick 0**: the simulator's "start barrier met" line.
 
 It prints the median over the runs of each mark. It also prints the sum of
@@ -77,18 +80,33 @@ def log_times(path: Path, node: str, up: str, ready: str) -> dict:
     return {'first_s': first, 'up_s': up_s, 'ready_s': ready_s}
 
 
-#: How a run starts its nodes -> run_scenario's extra arguments.
-WIRINGS = {'multi-process': (), 'composed': ('--compose',)}
+#: How a run starts its nodes -> (run_scenario's extra arguments, its environment's).
+WIRINGS = {'multi-process': ((), {}),
+           'multi-process, afresh': ((), {'QUAD_FORKSERVER': '0'}),
+           'composed': (('--compose',), {})}
+#: The processes run_scenario started besides the nodes (the fork server), by name.
+FORK_SERVER = 'fork server'
+
+
+def children_of(pid: int) -> list[int]:
+    """The child processes of ``pid`` (Linux ``/proc``)."""
+    try:
+        text = Path(f'/proc/{pid}/task/{pid}/children').read_text()
+    except OSError:
+        return []
+    return [int(c) for c in text.split()]
 
 
 def one_run(scenario: str, out: Path, wiring: str) -> dict:
     """One ``run_scenario``: the marks, relative to invoke, and each process's CPU at tick 0."""
     exe = ROOT / 'install' / 'quad_sim' / 'lib' / 'quad_sim' / 'run_scenario'
+    extra_args, extra_env = WIRINGS[wiring]
     cmd = [str(exe), scenario, '--duration', '1', '--out', str(out), '--no-report',
-           *WIRINGS[wiring]]
+           *extra_args]
     composed = wiring == 'composed'
     invoke = time.time()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+                            env={**os.environ, **extra_env})
     pids: dict = {}
     spawned = None
     cpu_at_tick0: dict = {}
@@ -101,7 +119,9 @@ def one_run(scenario: str, out: Path, wiring: str) -> dict:
             except ValueError:
                 pids = {}
         if pids and not cpu_at_tick0:
+            others = [c for c in children_of(proc.pid) if c not in pids.values()]
             cpu = {name: cpu_s(pid) for name, pid in {**pids, 'run_scenario': proc.pid}.items()}
+            cpu[FORK_SERVER] = sum(cpu_s(c) or 0.0 for c in others) if others else None
             try:
                 at_tick0 = TICK0 in sim_log.read_text(errors='replace')
             except OSError:
@@ -121,6 +141,7 @@ def one_run(scenario: str, out: Path, wiring: str) -> dict:
     tick0 = nodes['quad_sim']['ready_s']
     return {'spawned_s': None if spawned is None else spawned - invoke, 'tick0_s': tick0,
             'orchestrator_cpu_at_tick0_s': cpu_at_tick0.get('run_scenario'),
+            'fork_server_cpu_at_tick0_s': cpu_at_tick0.get(FORK_SERVER),
             'container_cpu_at_tick0_s': cpu_at_tick0.get(CONTAINER), 'nodes': nodes}
 
 
@@ -144,7 +165,9 @@ def summarise(runs: list[dict]) -> dict:
             'node_cpu_at_tick0_s': sum(v['cpu_at_tick0_s'] or 0.0 for v in table.values())
             + (_median(r['container_cpu_at_tick0_s'] for r in runs) or 0.0),
             'orchestrator_cpu_at_tick0_s': _median(r['orchestrator_cpu_at_tick0_s']
-                                                   for r in runs) or 0.0}
+                                                   for r in runs) or 0.0,
+            'fork_server_cpu_at_tick0_s': _median(r['fork_server_cpu_at_tick0_s']
+                                                  for r in runs) or 0.0}
 
 
 def main() -> None:
@@ -174,13 +197,19 @@ def main() -> None:
                   f'{_fmt(f["node_cpu_at_tick0_s"]):>15}')
         print(f'{"run_scenario":<22}{"":>15}{"":>8}{"":>8}'
               f'{_fmt(f["orchestrator_cpu_at_tick0_s"]):>15}')
-        cpu = f['node_cpu_at_tick0_s'] + f['orchestrator_cpu_at_tick0_s']
+        if f['fork_server_cpu_at_tick0_s']:
+            print(f'{"(its fork server)":<22}{"":>15}{"":>8}{"":>8}'
+                  f'{_fmt(f["fork_server_cpu_at_tick0_s"]):>15}')
+        cpu = (f['node_cpu_at_tick0_s'] + f['orchestrator_cpu_at_tick0_s']
+               + f['fork_server_cpu_at_tick0_s'])
         print(f'nodes spawned at {_fmt(f["spawned_s"])} s; tick 0 at {_fmt(f["tick0_s"])} s '
               f'(runs: {", ".join(_fmt(t) for t in f["tick0_all_s"])}); goal <= 3 s')
         print(f'CPU spent before tick 0: {cpu:.2f} s, over {cores} cores at least '
               f'{cpu / cores:.2f} s of wall time\n')
-    print(f'tick 0, every node a process / composed: '
-          f'{figures["multi-process"]["tick0_s"] / figures["composed"]["tick0_s"]:.2f}x')
+    tick0 = {wiring: figures[wiring]['tick0_s'] for wiring in WIRINGS}
+    print(f'tick 0, every node a process afresh / forked: '
+          f'{tick0["multi-process, afresh"] / tick0["multi-process"]:.2f}x; '
+          f'forked / composed: {tick0["multi-process"] / tick0["composed"]:.2f}x')
     write_json(args.json, figures)
 
 

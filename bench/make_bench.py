@@ -117,6 +117,13 @@ def summary_rows(r: dict) -> list[tuple]:
                      f'{su["multi-process"]["tick0_s"]:.2f}',
                      f'{su["multi-process"]["tick0_s"] / su["composed"]["tick0_s"]:.2f}x '
                      'faster', '<= 3 s'))
+    afresh = (su or {}).get('multi-process, afresh')
+    if afresh:
+        rows.append(('start-up: run_scenario invoked to tick 0 (s, median), every node a '
+                     'process: forked from the pre-imported fork server vs each afresh',
+                     f'{su["multi-process"]["tick0_s"]:.2f}', f'{afresh["tick0_s"]:.2f}',
+                     f'{afresh["tick0_s"] / su["multi-process"]["tick0_s"]:.2f}x faster',
+                     '<= 3 s'))
     rt_floor = ls['roundtrip']
     rows.append(('one message round trip between 2 rclpy processes (us, median)',
                  _f(rt_floor['median_us']), '2,000 us tick', f'{rt_floor["median_us"] / 2000:.2f}'

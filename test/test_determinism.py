@@ -36,14 +36,17 @@ def odometry_messages(bag_dir, topic='/quad/odom'):
 
 @pytest.fixture(scope='module')
 def bags(tmp_path_factory):
-    """Two multi-process runs: the second with every node's clock on /clock
-    (QUAD_CLOCK_TOPIC=1, as before the clocks followed the ticks)."""
+    """Three multi-process runs: the nodes forked from run_scenario's fork server (the
+    default); every node's clock on /clock (QUAD_CLOCK_TOPIC=1, as before the clocks
+    followed the ticks); every node a process started afresh (QUAD_FORKSERVER=0)."""
     bags = []
-    for i, env in enumerate(({}, {'QUAD_CLOCK_TOPIC': '1'})):
+    for i, env in enumerate(({}, {'QUAD_CLOCK_TOPIC': '1'}, {'QUAD_FORKSERVER': '0'})):
         out = tmp_path_factory.mktemp(f'run{i}')
         result = run_scenario(out, SCENARIO, '--duration', str(DURATION_S), '--no-report',
                               env=env)
         assert result.returncode == 0, f'{result.stdout}\n{result.stderr}'
+        # The fork server says so when it fails and the nodes start afresh.
+        assert 'started afresh' not in result.stdout
         bags.append(out / 'bag')
     return bags
 
@@ -93,7 +96,7 @@ def test_a_composed_pid_run_flies_the_offline_engine_s_floats(tmp_path):
 
 @pytest.fixture(scope='module')
 def two_runs(bags):
-    return [odometry_messages(bag) for bag in bags]
+    return [odometry_messages(bag) for bag in bags[:2]]
 
 
 def test_under_ideal_conditions_the_odometry_is_the_truth_byte_for_byte(bags, two_runs):
@@ -113,6 +116,14 @@ def test_clocks_on_their_ticks_or_on_the_clock_topic_record_the_same_bag(bags):
     assert sorted(on_ticks) == sorted(on_topic)
     for topic, messages in on_topic.items():
         assert on_ticks[topic] == messages, topic
+
+
+def test_nodes_forked_or_started_afresh_record_the_same_bag(bags):
+    """The fork server (quad_sim.forkserver) saves the imports and changes no message."""
+    forked, afresh = every_topic(bags[0]), every_topic(bags[2])
+    assert sorted(forked) == sorted(afresh)
+    for topic, messages in afresh.items():
+        assert forked[topic] == messages, topic
 
 
 @pytest.mark.parametrize('controller_set', ['fo_ib'])

@@ -22,7 +22,7 @@ setup(
         'console_scripts': [
             'quad_sim_node = quad_sim.nodes.sim_node:main',
             'scenario_player = quad_sim.nodes.player:main',
-            'run_scenario = quad_sim.orchestrator:main',
+            'run_scenario = quad_sim.run_scenario:main',
             'bag_info = quad_sim.bag.info:main',
             'bag_report = quad_sim.analysis.report:main',
             'bag_record = quad_sim.nodes.recorder:main',

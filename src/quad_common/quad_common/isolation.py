@@ -17,7 +17,7 @@ import signal
 import sys
 import subprocess
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 
@@ -207,9 +207,8 @@ class NodeProcess:
     """A node started as a separate process, its output captured to a file."""
 
     name: str
-    process: subprocess.Popen
+    process: subprocess.Popen       # or a Popen-like (quad_sim.forkserver.ForkedProcess)
     log_path: Path
-    _log_file: object = field(repr=False, default=None)
 
     def log(self) -> str:
         """Everything the process printed so far."""
@@ -235,26 +234,35 @@ class NodeProcess:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait()
-        if self._log_file is not None:
-            self._log_file.close()
-            self._log_file = None
         return self.process.returncode
 
 
 def start_node(lease: DomainLease, package: str, executable: str, log_dir: Path,
                params: Optional[dict] = None, args: Optional[list[str]] = None,
-               name: Optional[str] = None) -> NodeProcess:
-    """Start ``package``/``executable`` on the lease's domain with ``-p`` parameters."""
+               name: Optional[str] = None,
+               spawn: Optional[Callable[[list[str], dict, Path], object]] = None
+               ) -> NodeProcess:
+    """Start ``package``/``executable`` on the lease's domain with ``-p`` parameters.
+
+    ``spawn(command, env, log_path)``: what starts the process instead of a
+    fresh ``subprocess.Popen`` (``run_scenario``'s fork server,
+    :mod:`quad_sim.forkserver`): a Popen-like object whose output goes to
+    ``log_path``.
+    """
     command = [str(find_executable(package, executable))] + list(args or [])
     if params:
         command += ['--ros-args', *parameter_arguments(params)]
     name = name or executable
     log_path = Path(log_dir) / f'{name}.log'
-    log_file = open(log_path, 'w')
-    process = subprocess.Popen(command, env=lease.env(), stdout=log_file,
-                               stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                               preexec_fn=_stop_with_parent)
-    return NodeProcess(name, process, log_path, log_file)
+    process = (spawn or spawn_fresh)(command, lease.env(), log_path)
+    return NodeProcess(name, process, log_path)
+
+
+def spawn_fresh(command: list[str], env: dict, log_path: Path) -> subprocess.Popen:
+    """``command`` as a new process (an interpreter of its own), output to ``log_path``."""
+    with open(log_path, 'w') as log_file:       # the child has its own copy
+        return subprocess.Popen(command, env=env, stdout=log_file, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, preexec_fn=stop_with_parent)
 
 
 def parameter_arguments(params: dict) -> list[str]:
@@ -265,8 +273,8 @@ def parameter_arguments(params: dict) -> list[str]:
     return out
 
 
-def _stop_with_parent() -> None:
-    """In the child, before exec: SIGTERM it when the process that started it dies.
+def stop_with_parent() -> None:
+    """In the child, before exec (or at a fork): SIGTERM it when its parent dies.
 
     A run killed with SIGKILL cannot stop its nodes; without this a realtime
     node would fly on, orphaned, and load the machine for the next run.

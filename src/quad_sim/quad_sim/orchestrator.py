@@ -92,6 +92,7 @@ normal scheduler.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import shutil
@@ -113,8 +114,10 @@ from quad_sim import fuzz
 from quad_sim.analysis.ablation import COMBINATIONS, overrides_of
 from quad_sim.conditions import DEFAULT_CONDITIONS, load_conditions
 from quad_sim.engine.offline import build_controller_set, params_file
+from quad_sim.forkserver import NodeLauncher
 from quad_sim.analysis.metrics import FAIL, NOT_APPLICABLE, PASS
-from quad_sim.scenario import CONTROLLER_SETS, Scenario, load_scenario
+from quad_sim.scenario import (CONTROLLER_SETS, FlowEvent, PoseSetpoint, Scenario,
+                               TrajectorySetpoint, load_scenario)
 
 ESTIMATORS = ('lyapunov', 'kalman')
 LOG_TAIL_LINES = 15
@@ -320,12 +323,11 @@ MAX_RESTARTS = 3
 
 #: ``--compose``: the process every node of the run shares (quad_sim.nodes.container).
 CONTAINER = 'node_container'
-#: Its simulator's start-barrier settle time, s (0.5 between processes). Between
-#: processes the settle covers the player's setpoints still in flight to the position
-#: controller, which no ready flag proves; in one process the player published them
-#: before the barrier was met, and the settle's spins of the one executor hand them on
-#: in order.
-COMPOSED_SETTLE_S = 0.1
+#: A run's start-barrier settle time, s (the simulator's own default, for nodes
+#: started by hand, is 0.5). What the settle used to cover, the player's setpoints
+#: still in flight to the position controller, its ready flag now proves
+#: (``start_barrier.received``, :func:`received_counts`).
+SETTLE_S = 0.1
 
 #: Default ``--silence-timeout``, wall seconds.
 SILENCE_TIMEOUT_S = 10.0
@@ -384,6 +386,16 @@ def conditions_argument(name_or_path: str) -> str:
     return text
 
 
+def received_counts(scenario: Scenario, topic_kinds: dict[str, type]) -> list[str]:
+    """``start_barrier.received`` of a lockstep node: per topic, how many of the
+    player's program messages it takes (one per setpoint or event of the
+    topic's kind), for the topics with any."""
+    program = (*scenario.program.setpoints, *scenario.program.flows)
+    counts = {topic: sum(isinstance(item, kind) for item in program)
+              for topic, kind in topic_kinds.items()}
+    return [f'{topic}={count}' for topic, count in counts.items() if count]
+
+
 def _ready_params(outputs: dict[str, int]) -> dict:
     return {'start_barrier.subscribers': [f'{topic}={count}' for topic, count in outputs.items()]}
 
@@ -395,8 +407,12 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
              compose: bool = False) -> list[NodePlan]:
     """The processes of one run, in start order (recorder first).
 
-    ``compose``: the nodes will share one process (``node_container``), where the
-    simulator's start-barrier settle can be short (:data:`quad_sim.nodes.container.SETTLE_S`).
+    ``compose``: the nodes will share one process (``node_container``).
+
+    Lockstep: the position controller (and an estimator that takes the
+    flows) reports ready only once the player's setpoints (flows) are in
+    (:func:`received_counts`), so the simulator's barrier settles for
+    :data:`SETTLE_S` only.
 
     ``fuzzer``: the start barrier also waits for the links of a fuzzer on
     the run's domain (test/test_fuzz.py: it publishes on every topic of
@@ -421,6 +437,7 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
     processes off a core.
     """
     common = {'mode': mode, 'config_dir': str(config_dir())}
+    lockstep = mode == 'lockstep'
     # Put after **common: only the nodes with a control period get it.
     fast = {'realtime.priority': rt_priority} if rt_priority else {}
     slow = {'realtime.priority': max(1, rt_priority - 1)} if rt_priority else {}
@@ -448,7 +465,7 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
         'start_barrier.scenario_player': True,
         # Realtime too: the vehicle's clock starts when every node is up.
         'start_barrier.realtime': mode == 'realtime', **fast,
-        **({'start_barrier.settle_s': COMPOSED_SETTLE_S} if compose else {})}))
+        'start_barrier.settle_s': SETTLE_S}))
     set_file = ('--ros-args', '--params-file', str(params_path or params_file(controller_set)))
     # Eq. (33)'s a from the commanded flows: the estimator listens to the player too.
     knows_flow = controller_set == 'fo_ib' and scenario.known_mass_rate == 'flow'
@@ -462,10 +479,17 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
         if flow_link:
             estimator_params['start_barrier.publishers'] = [
                 *estimator_params.get('start_barrier.publishers', ()), f'{topics.PAYLOAD_FLOW}=1']
+            if lockstep:
+                estimator_params['start_barrier.received'] = received_counts(
+                    scenario, {topics.PAYLOAD_FLOW: FlowEvent})
         plans.append(NodePlan('mass_estimator', 'mass_estimator', 'mass_estimator_node',
                               params=estimator_params, args=set_file))
     position_params = {**common, **_ready_params(wires['position_controller']),
                        **fuzzer_publishers('position_controller', fuzzer), **slow}
+    setpoints = received_counts(scenario, {topics.SETPOINT_POSE: PoseSetpoint,
+                                           topics.SETPOINT_TRAJECTORY: TrajectorySetpoint})
+    if lockstep and setpoints:
+        position_params['start_barrier.received'] = setpoints
     if controller_set == 'pid':
         # The PID baseline flies with the mass it was told at take-off.
         position_params['nominal_mass_kg'] = scenario.initial_mass_kg
@@ -498,12 +522,15 @@ def command_line_parameters(scenario: Scenario, controller_set: str, mode: str, 
 
 
 def _start(lease: DomainLease, plan: NodePlan, log_dir: Path, restart: int = 0,
-           extra_params: Optional[dict] = None) -> NodeProcess:
-    """Start one planned node; restart N logs to ``<node>.restart-N.log``."""
+           extra_params: Optional[dict] = None, spawn=None) -> NodeProcess:
+    """Start one planned node; restart N logs to ``<node>.restart-N.log``.
+
+    ``spawn``: what starts the process (:func:`quad_common.isolation.start_node`).
+    """
     log_name = f'{plan.name}.restart-{restart}' if restart else plan.name
     return start_node(lease, plan.package, plan.executable, log_dir,
                       params={**plan.params, **(extra_params or {})},
-                      args=list(plan.args), name=log_name)
+                      args=list(plan.args), name=log_name, spawn=spawn)
 
 
 def _tail(process: NodeProcess, lines: int = LOG_TAIL_LINES) -> str:
@@ -846,8 +873,11 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
         supervision: Supervision = Supervision(), rt_priority: int = 0,
         parameters: Optional[ControllerParameters] = None, live: bool = False,
         conditions: str = DEFAULT_CONDITIONS, fuzzer: bool = False,
-        compose: bool = False) -> dict:
+        compose: bool = False, launcher: Optional[NodeLauncher] = None) -> dict:
     """Run one scenario with one controller set; return the node summaries.
+
+    ``launcher``: what starts the node processes (:mod:`quad_sim.forkserver`:
+    forked from a pre-imported parent); None: each afresh.
 
     ``compose``: every node in one process (``node_container``,
     :mod:`quad_sim.nodes.container`) instead of one process each; the same
@@ -916,6 +946,7 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
     endless = live and duration_s <= 0
     # The process the simulator runs in, and what the run calls it.
     sim_name = CONTAINER if compose else 'quad_sim'
+    spawn = launcher.spawn if launcher is not None else None
 
     def write_pids() -> None:
         # For tools and tests that need to signal one node of a running run.
@@ -942,7 +973,7 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
                 mass_kg = _last_mass_estimate_kg(watcher.last_data.get(name))
                 if mass_kg is not None:
                     extra['initial_mass_kg'] = mass_kg
-            processes[name] = _start(lease, plans[name], log_dir, count + 1, extra)
+            processes[name] = _start(lease, plans[name], log_dir, count + 1, extra, spawn)
             watcher.forget(name, RESTART_GRACE_S)
             write_pids()
             progress.newline()
@@ -1004,19 +1035,23 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
             progress.update(watcher.sim_time_s)
 
     try:
-        watcher = RunWatcher(lease.domain_id, heartbeats, schedule.tick_ns,
-                             lockstep=mode == 'lockstep', interrupt=interrupt)
         if compose:
             from quad_sim.nodes.container import write_plan
             plan_path = write_plan(out_dir / 'plan.json', plans.values())
             processes[CONTAINER] = start_node(lease, 'quad_sim', CONTAINER, log_dir,
-                                              args=[str(plan_path)])
+                                              args=[str(plan_path)], spawn=spawn)
             where = f'{len(plans)} nodes in one process ({CONTAINER})'
         else:
             for plan in plans.values():
-                processes[plan.name] = _start(lease, plan, log_dir)
+                processes[plan.name] = _start(lease, plan, log_dir, spawn=spawn)
             where = f'{len(processes)} nodes'
         write_pids()
+        # After the nodes: the watcher's participant announces itself while theirs come
+        # up. Before them, its first announcements were over when the forked nodes
+        # started, and each of them that waits for the watcher's subscription learnt of
+        # it at its next periodic announcement only.
+        watcher = RunWatcher(lease.domain_id, heartbeats, schedule.tick_ns,
+                             lockstep=mode == 'lockstep', interrupt=interrupt)
         stream.write(f'{scenario.name} / {controller_set} ({mode}, {flight_conditions.name} '
                      f'conditions): {where} on ROS domain {lease.domain_id}, '
                      f'logs in {log_dir}\n'
@@ -1321,9 +1356,22 @@ def _resolve_combination(args: argparse.Namespace, scenario: Scenario) -> None:
     args.params_files = [str(path), *args.params_files]
 
 
-def run(args: argparse.Namespace, stream=sys.stdout) -> int:
-    """The command: validate, fly one or two controller sets, report; return the exit status."""
-    scenario, sets, parameters = validate(args)
+def run(args: argparse.Namespace, stream=sys.stdout,
+        launcher: Optional[NodeLauncher] = None) -> int:
+    """The command: validate, fly one or two controller sets, report; return the exit status.
+
+    ``launcher``: what starts the node processes; None: a :class:`NodeLauncher`
+    of this run's, started first, so that its fork server imports while the run
+    is validated and planned (a usage error kills it).
+    """
+    with (contextlib.nullcontext(launcher) if launcher is not None
+          else NodeLauncher(stream)) as launcher:
+        scenario, sets, parameters = validate(args)
+        return _fly_sets(args, stream, launcher, scenario, sets, parameters)
+
+
+def _fly_sets(args: argparse.Namespace, stream, launcher: NodeLauncher, scenario: Scenario,
+              sets: list[str], parameters: dict) -> int:
     supervision = Supervision(args.restart_on_failure, args.silence_timeout)
     if getattr(args, 'live', False):
         duration_s = args.duration or 0.0       # 0: until Ctrl-C
@@ -1342,7 +1390,7 @@ def run(args: argparse.Namespace, stream=sys.stdout) -> int:
                       args.estimator, stream, supervision, args.rt_priority,
                       parameters[controller_set], live=getattr(args, 'live', False),
                       conditions=conditions, fuzzer=getattr(args, 'fuzzer', False),
-                      compose=getattr(args, 'compose', False))
+                      compose=getattr(args, 'compose', False), launcher=launcher)
         reports[controller_set] = conclude(scenario, summary, out_dir, args.no_report, stream,
                                            conditions)
     if args.compare and not args.no_report:
@@ -1350,8 +1398,9 @@ def run(args: argparse.Namespace, stream=sys.stdout) -> int:
     return exit_status(reports, args.fail_on_criteria, stream)
 
 
-def main(argv: Optional[list[str]] = None) -> int:
-    """Entry point of ``run_scenario``."""
+def main(argv: Optional[list[str]] = None, launcher: Optional[NodeLauncher] = None) -> int:
+    """The ``run_scenario`` command (its entry point, :mod:`quad_sim.run_scenario`,
+    starts the ``launcher``'s fork server first; None: a fork server of its own)."""
     parser = argparse.ArgumentParser(
         prog='run_scenario', description='Fly one of the paper\'s scenarios with all nodes '
         'as separate processes, record it to a bag and report from the bag.',
@@ -1454,7 +1503,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        return run(args, sys.stdout)     # the stdout of now, not of import time
+        return run(args, sys.stdout, launcher)     # the stdout of now, not of import time
     except ConfigError as exc:
         print(f'run_scenario: configuration error: {exc}', file=sys.stderr)
         return 2

@@ -16,7 +16,7 @@ import pytest
 from quad_common.config import load_vehicle
 from quad_common.isolation import find_executable
 from quad_sim.nodes import container
-from quad_sim.orchestrator import COMPOSED_SETTLE_S, plan_run
+from quad_sim.orchestrator import plan_run
 from quad_sim.scenario import load_scenario
 
 
@@ -54,14 +54,6 @@ def test_each_node_gets_the_arguments_of_its_own_process(tmp_path):
                         '-p', 'nominal_mass_kg:=25.0', '-p', 'mode:="lockstep"']
 
 
-def test_only_a_composed_plan_settles_short(tmp_path):
-    scenario = load_scenario('constant_mass', load_vehicle())
-    for compose in (False, True):
-        sim = next(p for p in plan_run(scenario, 'fo_ib', 'lockstep', 1.0, tmp_path / 'bag',
-                                       'lyapunov', watched=False, compose=compose)
-                   if p.name == 'quad_sim')
-        assert sim.params.get('start_barrier.settle_s') == (COMPOSED_SETTLE_S if compose
-                                                            else None)
 
 
 @pytest.mark.parametrize('text, problem', [

@@ -210,6 +210,30 @@ def test_a_known_flow_rate_wires_the_estimator_to_the_player(tmp_path):
     assert 'mass_estimator' not in pid and 'subscribers' not in pid['scenario_player']
 
 
+def test_lockstep_nodes_count_the_player_s_program_in(tmp_path):
+    """The position controller reports ready once it has the scenario's setpoints (an
+    estimator told the flows, once it has those), so the barrier settles 0.1 s only."""
+    def plans_of(name, controller_set='fo_ib', mode='lockstep'):
+        plans = orchestrator.plan_run(load_scenario(name, VEHICLE), controller_set, mode,
+                                      1.0, tmp_path / 'bag', 'lyapunov')
+        return {p.name: p.params for p in plans}
+    airdrop = load_scenario('airdrop', VEHICLE)
+    poses = sum(isinstance(s, orchestrator.PoseSetpoint) for s in airdrop.program.setpoints)
+    assert poses >= 1
+    for controller_set in ('fo_ib', 'pid'):
+        params = plans_of('airdrop', controller_set)
+        assert params['position_controller']['start_barrier.received'] == [
+            f'{topics.SETPOINT_POSE}={poses}']
+        assert params['quad_sim']['start_barrier.settle_s'] == orchestrator.SETTLE_S == 0.1
+    known = plans_of('spraying_known_rate')
+    flows = len(load_scenario('spraying_known_rate', VEHICLE).program.flows)
+    assert known['mass_estimator']['start_barrier.received'] == [f'{topics.PAYLOAD_FLOW}={flows}']
+    assert 'start_barrier.received' not in plans_of('spraying')['mass_estimator']
+    # Realtime: the player publishes each setpoint on its time, after tick 0.
+    assert 'start_barrier.received' not in plans_of('airdrop', mode='realtime')[
+        'position_controller']
+
+
 def test_report_and_directory_name_the_conditions(synthetic, tmp_path, monkeypatch, capsys):
     scenario, flown = synthetic
     monkeypatch.chdir(tmp_path)

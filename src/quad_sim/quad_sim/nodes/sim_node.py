@@ -148,9 +148,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('start_barrier.subscribers', [''],
               '<topic>=<count> for outputs (besides /quad/odom) that must match '
               'that many subscriptions before tick 0'),
-    # Not shorter: no flag proves that the player's setpoints reached the position
-    # controller (at 0.1 s a pid run, whose position controller waits for no estimate,
-    # computed tick 0 without its setpoint and left the offline engine's floats).
+    # For nodes started by hand, which count no setpoints in (start_barrier.received):
+    # at 0.1 s a pid run, whose position controller waits for no estimate, once
+    # computed tick 0 without its setpoint. run_scenario's runs do count them, and
+    # settle 0.1 s (quad_sim.orchestrator.SETTLE_S).
     ParamSpec('start_barrier.settle_s', 0.5,
               'wall time to wait after the barrier is met, s', 0.0, 60.0),
     ParamSpec('start_barrier.timeout_s', 60.0,
