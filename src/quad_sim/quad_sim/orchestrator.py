@@ -22,13 +22,17 @@ What a run does (there is no ``launch`` here, so this is the launch file):
    hear each other) and starts, each as its own process with its output in
    ``DIR/logs/<node>.log``: the recorder, the simulator, the mass estimator
    (``fo_ib`` only), the position and attitude controllers and the scenario
-   player. In lockstep the simulator does not tick before every peer is up
-   (its start barrier). With ``--compose`` the same nodes, with the same
-   parameters, run in one process instead (``node_container``,
-   :mod:`quad_sim.nodes.container`; its log ``DIR/logs/node_container.log``):
-   here it reached tick 0 in 3.0 s instead of 7.3 s and ticked 2-2.5 times
-   as fast (docs/benchmarks.md), and the bag is the same, byte for byte;
-   only the container is supervised then, and nothing can be restarted.
+   player. Each process is forked from the fork server that the entry point
+   (:mod:`quad_sim.run_scenario`) started first, which imported every node
+   module and loaded its kernels once (:mod:`quad_sim.forkserver`): here a
+   run reached tick 0 in 2.0 s instead of 6.2 s with every node started
+   afresh (docs/benchmarks.md). In lockstep the simulator does not tick
+   before every peer is up (its start barrier). With ``--compose`` the same
+   nodes, with the same parameters, run in one process instead
+   (``node_container``, :mod:`quad_sim.nodes.container`; its log
+   ``DIR/logs/node_container.log``): it ticked about twice as fast, and the
+   bag is the same, byte for byte; only the container is supervised then,
+   and nothing can be restarted.
 3. Shows the progress (:class:`Progress`: sim time, real-time factor, ETA)
    while the simulator flies the scenario's duration; it exits by itself at
    the end. Meanwhile it watches every node (below).
