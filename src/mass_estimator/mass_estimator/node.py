@@ -23,7 +23,9 @@ Subscribes
     whose released mass per period is the known rate a of Eq. (33). Each
     profile takes over at its stamp (a zero stamp: on receipt), as on the
     plant; one that starts before the newest one, or that is malformed or
-    beyond :data:`~quad_common.limits.DEFAULT_MAX_FLOW_RATE_KG_S`, is refused.
+    beyond ``limits.max_flow_rate_kg_s`` (the simulator's parameter of the
+    same name and default, :data:`~quad_common.limits.MAX_FLOW_RATE_SPEC`), is
+    refused.
 Publishes, every ``schedule.estimator_every_ticks`` (100 Hz), stamped t_k
     ``/quad/mass_estimate`` (geometry_msgs/InertiaStamped, ``base_link``):
     m_hat in ``inertia.m``, kg (the other fields zero);
@@ -83,11 +85,12 @@ Parameters
     :class:`~mass_estimator.config.LyapunovMassParams` fields, among them
     ``lyapunov.gamma`` and ``lyapunov.known_mass_rate_kg_s``),
     ``mass_rate_from_flow`` (bool; a from ``/quad/payload/flow``),
+    ``limits.max_flow_rate_kg_s`` (kg/s, the largest flow rate accepted),
     ``kalman.<key>`` (the :class:`~mass_estimator.config.HoverThrustKfParams`
     fields), and the base's ``mode``, ``config_dir``, ``deadline_timeout_s``.
     Both sets are validated; a bad or unknown key ends the process with exit
     code 2. The mass bounds are the vehicle's (airframe, maximum take-off).
-    The parameters are declared once, in :data:`~mass_estimator.stage.PARAMETERS`.
+    The stage's parameters are declared once, in :data:`~mass_estimator.stage.PARAMETERS`.
 
 The tick itself (the terms age rule, the thrust averaging window, the
 estimator update) is :class:`~mass_estimator.stage.EstimatorStage`, which
@@ -106,7 +109,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from quad_common import topics
 from quad_common.conversions import payload_flow_from_msg, received_stamp_ns
-from quad_common.limits import DEFAULT_MAX_FLOW_RATE_KG_S
+from quad_common.limits import MAX_FLOW_RATE_SPEC
 from quad_common.lockstep import InputRule, Offset
 from quad_common.node_base import TickedNode, run_node
 from quad_common.params import declare_specs, reject_unknown_overrides
@@ -128,6 +131,8 @@ class MassEstimatorNode(TickedNode):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         values = declare_specs(self, PARAMETERS)
+        # The simulator's limit: a flow it applies is one this node follows.
+        self.max_flow_kg_s = declare_specs(self, (MAX_FLOW_RATE_SPEC,))[MAX_FLOW_RATE_SPEC.name]
         reject_unknown_overrides(self)
         schedule = self.schedule
         self.stage = build_estimator_stage(values, self.vehicle, schedule,
@@ -197,7 +202,7 @@ class MassEstimatorNode(TickedNode):
         """Eq. (33)'s a: the commanded flow, from its stamp (zero: from now) on."""
         try:
             stamp_ns = received_stamp_ns(msg.header.stamp)
-            profile = payload_flow_from_msg(msg, DEFAULT_MAX_FLOW_RATE_KG_S)
+            profile = payload_flow_from_msg(msg, self.max_flow_kg_s)
             start_ns = stamp_ns or self.get_clock().now().nanoseconds
             self.stage.flow.add(start_ns, profile)
         except ValueError as exc:          # InvalidMessage, or out of time order

@@ -225,10 +225,13 @@ def flow_msg(stamp_ns, rate_kg_s, joint=topics.PAYLOAD_FLOW_JOINT):
 
 def test_lyapunov_chain_with_a_from_the_commanded_flow(lease, harness, tmp_path):
     """mass_rate_from_flow: m_hat_k = m_hat_(k-5) + dt gamma z8 B_z - (what the flow
-    released over the period) (Eq. 33-34); a malformed flow is refused, counted, unused."""
+    released over the period) (Eq. 33-34); a malformed flow, or one beyond the node's
+    limits.max_flow_rate_kg_s (the simulator's limit, here below the 5 kg/s default),
+    is refused, counted, unused."""
     estimator = start_node(lease, 'mass_estimator', 'mass_estimator_node', tmp_path,
                            params={'method': 'lyapunov', 'mass_rate_from_flow': True,
-                                   'initial_mass_kg': 20.0})
+                                   'initial_mass_kg': 20.0,
+                                   'limits.max_flow_rate_kg_s': 2.0})
     controller = start_node(lease, 'ib_position_controller', 'position_controller_node',
                             tmp_path)
     pub_flow = harness.node.create_publisher(JointTrajectory, topics.PAYLOAD_FLOW, EVENT_QOS)
@@ -237,6 +240,7 @@ def test_lyapunov_chain_with_a_from_the_commanded_flow(lease, harness, tmp_path)
     def send_flows():
         assert harness.spin_until(lambda: pub_flow.get_subscription_count() >= 1, 10.0)
         pub_flow.publish(flow_msg(flow_start_ns, rate_kg_s, joint='nozzle'))   # refused
+        pub_flow.publish(flow_msg(flow_start_ns, 3.0))                          # refused
         pub_flow.publish(flow_msg(flow_start_ns, rate_kg_s))
     masses, terms = fly_lyapunov_chain(harness, estimator, controller, range(201), send_flows)
     gamma = LyapunovMassParams().gamma
@@ -248,8 +252,9 @@ def test_lyapunov_chain_with_a_from_the_commanded_flow(lease, harness, tmp_path)
         assert masses[i + 1] == pytest.approx(expected, abs=1e-9), k
     summary = summary_of(estimator)
     assert summary['flows_applied'] == 1
-    assert summary['rejected_messages'] == 1
+    assert summary['rejected_messages'] == 2
     assert 'rejected message on /quad/payload/flow: joint_names' in estimator.log()
+    assert 'is 3.0 kg/s (must be in [0, 2])' in estimator.log()
     assert summary['missed_deadlines'] == 0
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 from quad_common.config import VehicleParams
+from quad_common.param_spec import ParamSpec
 
 #: |x|, |y|, |z| of a measured position or setpoint, m: twenty times the
 #: position controller's default flight box (+-50 m). No setpoint may lie
@@ -51,6 +52,10 @@ MAX_ABS_ALTITUDE_TERM = 1e6
 #: vehicle at 20 m/s^2, twice g; 5 kg/s empties its 16 kg payload in 3.2 s.
 DEFAULT_MAX_DISTURBANCE_FORCE_N = 500.0
 DEFAULT_MAX_FLOW_RATE_KG_S = 5.0
+#: The parameter of every node that takes ``/quad/payload/flow`` (the simulator, and
+#: the estimator told the flows): one limit, so that both accept the same flows.
+MAX_FLOW_RATE_SPEC = ParamSpec('limits.max_flow_rate_kg_s', DEFAULT_MAX_FLOW_RATE_KG_S,
+                               'largest accepted payload release rate, kg/s', 0.0, 1e3)
 
 #: How far ahead of its receiver's clock a stream message (odometry,
 #: setpoints, estimates, commands) may be stamped, s. A producer stamps the

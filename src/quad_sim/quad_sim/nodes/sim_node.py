@@ -101,7 +101,7 @@ from quad_common.conversions import (InvalidMessage, clock_bytes, force_from_msg
                                      payload_flow_from_msg, received_stamp_ns,
                                      rotor_speeds_bytes, stamp_to_ns, wrench_command_from_bytes,
                                      wrench_msg)
-from quad_common.limits import (DEFAULT_MAX_DISTURBANCE_FORCE_N, DEFAULT_MAX_FLOW_RATE_KG_S,
+from quad_common.limits import (DEFAULT_MAX_DISTURBANCE_FORCE_N, MAX_FLOW_RATE_SPEC,
                                 InputLimits)
 from quad_common.lockstep import (Arrival, InputRule, OutOfOrderEvent, TickGate, duplicate_stamp,
                                   lead_refusal, out_of_order)
@@ -161,8 +161,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'sets it; false: tick from start-up, for nodes started by hand in any order)'),
     ParamSpec('limits.max_disturbance_force_n', DEFAULT_MAX_DISTURBANCE_FORCE_N,
               'largest accepted disturbance force magnitude, N', 0.0, 1e5),
-    ParamSpec('limits.max_flow_rate_kg_s', DEFAULT_MAX_FLOW_RATE_KG_S,
-              'largest accepted payload release rate, kg/s', 0.0, 1e3),
+    MAX_FLOW_RATE_SPEC,
     ParamSpec('deadline_timeout_s', 0.0,
               'lockstep: wall time to wait for a command before a missed deadline, s '
               '(0 = the schedule\'s)', 0.0, 600.0),
