@@ -384,6 +384,10 @@ def serve() -> int:
     started = time.monotonic()
     preload()
     scripts = _console_scripts()
+    # The preload's objects, frozen before the forks: no child's collector scans them
+    # (nor, scanning, copies their pages); a realtime node freezes its own as well.
+    from quad_common.scheduling import freeze_startup_objects
+    freeze_startup_objects()
     wake_read, wake_write = os.pipe()
     os.set_blocking(wake_read, False)
     os.set_blocking(wake_write, False)

@@ -133,6 +133,7 @@ def run(plan_path: Path) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from quad_common.node_base import StopRequest, make_executor
+    from quad_common.scheduling import freeze_startup_objects
 
     try:
         plans = read_plan(plan_path)
@@ -150,7 +151,12 @@ def run(plan_path: Path) -> int:
                 print(f'configuration error: {plan["name"]}: {exc}', file=sys.stderr,
                       flush=True)
                 return 2
-        return _fly(nodes, stop, make_executor())
+        executor = make_executor()
+        # What run_node does for a realtime node, here for every node and both modes:
+        # one heap holds them all, and a full collection of it (143,000 objects) took
+        # 134 ms of a 60 s composed realtime run, the attitude loop's worst period.
+        freeze_startup_objects()
+        return _fly(nodes, stop, executor)
     finally:
         for node in nodes.values():
             node.destroy_node()
