@@ -75,14 +75,19 @@ def every_topic(bag_dir):
     return out
 
 
+def assert_same_bag(first, second):
+    """Every topic of the two bags has the same messages: bytes and log times."""
+    assert sorted(first) == sorted(second)
+    for topic, messages in second.items():
+        assert first[topic] == messages, topic
+
+
 def test_the_composed_run_records_the_multi_process_run_s_bag(bags, composed_bag):
     separate, composed = every_topic(bags[0]), every_topic(composed_bag)
-    assert sorted(composed) == sorted(separate)
     for topic, period_s in (('/quad/odom', 0.002), ('/quad/wrench_cmd', 0.002),
                             ('/quad/mass_estimate', 0.01)):
-        assert len(composed[topic]) == len(separate[topic]) == round(DURATION_S / period_s) + 1
-    for topic, messages in separate.items():
-        assert composed[topic] == messages, topic
+        assert len(separate[topic]) == round(DURATION_S / period_s) + 1
+    assert_same_bag(composed, separate)
 
 
 def test_a_composed_pid_run_flies_the_offline_engine_s_floats(tmp_path):
@@ -112,18 +117,12 @@ def test_two_lockstep_runs_record_identical_odometry(two_runs):
 
 def test_clocks_on_their_ticks_or_on_the_clock_topic_record_the_same_bag(bags):
     """Whether a node's clock follows its ticks or /clock changes no message."""
-    on_ticks, on_topic = every_topic(bags[0]), every_topic(bags[1])
-    assert sorted(on_ticks) == sorted(on_topic)
-    for topic, messages in on_topic.items():
-        assert on_ticks[topic] == messages, topic
+    assert_same_bag(every_topic(bags[0]), every_topic(bags[1]))
 
 
 def test_nodes_forked_or_started_afresh_record_the_same_bag(bags):
     """The fork server (quad_sim.forkserver) saves the imports and changes no message."""
-    forked, afresh = every_topic(bags[0]), every_topic(bags[2])
-    assert sorted(forked) == sorted(afresh)
-    for topic, messages in afresh.items():
-        assert forked[topic] == messages, topic
+    assert_same_bag(every_topic(bags[0]), every_topic(bags[2]))
 
 
 @pytest.mark.parametrize('controller_set', ['fo_ib'])

@@ -116,7 +116,7 @@ class ForkServer:
         self._buffer = b''
         self._replies: dict[int, dict] = {}
         self._exits: dict[int, int] = {}
-        self._children: set[int] = set()
+        self._children: set[int] = set()       # every pid forked, exited or not
         self._next_id = 0
         self._gone = False
         #: Wall time the server took to import and load the kernels, s (None before).
@@ -199,6 +199,11 @@ class ForkServer:
         self._children.add(reply['pid'])
         return ForkedProcess(self, reply['pid'], request['argv'])
 
+    @property
+    def forked(self) -> int:
+        """How many processes it forked."""
+        return len(self._children)
+
     def kill(self) -> None:
         """End the server at once (it has no children)."""
         if self._process.poll() is None:
@@ -234,7 +239,6 @@ class NodeLauncher:
         self._stream = stream
         self._server: Optional[ForkServer] = None
         self._failed = False
-        self._started = 0
         if os.environ.get(ENABLE_ENV, '1') != '0':
             try:
                 self._server = ForkServer({**os.environ, 'PYTHONUNBUFFERED': '1'})
@@ -251,9 +255,7 @@ class NodeLauncher:
         from quad_common.isolation import spawn_fresh
         if self.forking:
             try:
-                process = self._server.start(command, env, log_path)
-                self._started += 1
-                return process
+                return self._server.start(command, env, log_path)
             except ForkServerError as exc:
                 self._fall_back(str(exc))
         return spawn_fresh(command, env, log_path)
@@ -267,7 +269,7 @@ class NodeLauncher:
     def close(self) -> None:
         if self._server is None:
             return
-        if self._started == 0:
+        if self._server.forked == 0:
             self._server.kill()        # nothing forked (a usage error): do not wait for it
         else:
             self._server.close()
@@ -282,26 +284,17 @@ class NodeLauncher:
 
 # -- the server ------------------------------------------------------------------------
 def preload() -> None:
-    """Import every node module of a run and load every kernel it flies.
-
-    The kernels: building the offline engine's stages of both controller
-    sets and both estimators loads them (each stage loads its kernels when
-    it is built, as a node's does), and the plant's.
-    """
+    """Import every node module of a run and load every kernel it flies
+    (building :func:`quad_sim.warm.flown_runs`: each stage loads its kernels
+    when it is built, as a node's does)."""
     import importlib
 
+    from quad_common.config import load_schedule, load_vehicle
     from quad_sim.nodes import container
+    from quad_sim.warm import flown_runs
     for module, _ in container.NODE_CLASSES.values():
         importlib.import_module(module)
-    from quad_common.config import load_schedule, load_vehicle
-    from quad_sim.engine.offline import OfflineRun
-    from quad_sim.scenario import load_scenario
-    vehicle, schedule = load_vehicle(), load_schedule()
-    scenario = load_scenario('airdrop', vehicle)
-    for controller_set, estimator in (('fo_ib', 'lyapunov'), ('fo_ib', 'kalman'),
-                                      ('pid', 'lyapunov')):
-        OfflineRun(scenario, controller_set, duration_s=schedule.tick_period_s,
-                   estimator=estimator, vehicle=vehicle, schedule=schedule)
+    flown_runs(1, load_vehicle(), load_schedule())
 
 
 def _console_scripts() -> dict[str, str]:

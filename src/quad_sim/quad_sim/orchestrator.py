@@ -451,7 +451,7 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
     odom_subscribers = len(ticked) + 1 + fuzzer   # with the recorder (and the fuzzer)
     links = [topic for node in ticked for topic, count in wires[node].items() if count > 1]
     plans = [NodePlan('bag_recorder', 'quad_sim', 'bag_record',
-                      params={'use_sim_time': mode == 'lockstep', 'mode': mode},
+                      params={'use_sim_time': lockstep, 'mode': mode},
                       args=('-o', str(bag_dir), '--custom-data', f'scenario={scenario.name}',
                             f'controller={controller_set}', f'mode={mode}',
                             f'conditions={load_conditions(conditions).name}'))]
@@ -468,7 +468,7 @@ def plan_run(scenario: Scenario, controller_set: str, mode: str, duration_s: flo
         **fuzzer_publishers('quad_sim', fuzzer),
         'start_barrier.scenario_player': True,
         # Realtime too: the vehicle's clock starts when every node is up.
-        'start_barrier.realtime': mode == 'realtime', **fast,
+        'start_barrier.realtime': not lockstep, **fast,
         'start_barrier.settle_s': SETTLE_S}))
     set_file = ('--ros-args', '--params-file', str(params_path or params_file(controller_set)))
     # Eq. (33)'s a from the commanded flows: the estimator listens to the player too.

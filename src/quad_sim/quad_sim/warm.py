@@ -20,24 +20,36 @@ import sys
 import time
 
 
+#: The (controller set, estimator) pairs that fly: together their stages use every kernel.
+FLOWN = (('fo_ib', 'lyapunov'), ('fo_ib', 'kalman'), ('pid', 'lyapunov'))
+
+
+def flown_runs(ticks: int, vehicle, schedule) -> list:
+    """An ``OfflineRun`` of ``ticks`` ticks per :data:`FLOWN` pair (``airdrop``).
+
+    Building one loads its stages' kernels (each stage loads its own when it
+    is built, as a node's does) and the plant's; running them as a batch
+    loads the batch engine's too.
+    """
+    from quad_sim.engine.offline import OfflineRun
+    from quad_sim.scenario import load_scenario
+    scenario = load_scenario('airdrop', vehicle)
+    return [OfflineRun(scenario, controller_set, duration_s=ticks * schedule.tick_period_s,
+                       estimator=estimator, vehicle=vehicle, schedule=schedule)
+            for controller_set, estimator in FLOWN]
+
+
 def warm() -> float:
     """Compile (or load) every kernel; the wall time it took, s."""
     start = time.monotonic()
     from ib_position_controller.reference import ReferenceGenerator
     from quad_common.config import load_schedule, load_vehicle
     from quad_sim.engine.batch import BatchRun
-    from quad_sim.engine.offline import OfflineRun
-    from quad_sim.scenario import load_scenario
     from quad_sim.tuning.config import load_tuning_config
     from quad_sim.tuning.objective import AttitudeObjective
 
     vehicle, schedule = load_vehicle(), load_schedule()
-    two_ticks_s = 2 * schedule.tick_period_s
-    scenario = load_scenario('airdrop', vehicle)
-    for controller_set, estimator in (('fo_ib', 'lyapunov'), ('fo_ib', 'kalman'),
-                                      ('pid', 'lyapunov')):
-        run = OfflineRun(scenario, controller_set, duration_s=two_ticks_s, estimator=estimator,
-                         vehicle=vehicle, schedule=schedule)
+    for run in flown_runs(2, vehicle, schedule):
         BatchRun([run]).run()
     config = load_tuning_config(vehicle=vehicle)
     for controller in ('fopid', 'pid'):
