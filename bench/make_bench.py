@@ -188,6 +188,12 @@ def summary_rows(r: dict) -> list[tuple]:
                      f'contract rate {_f(rec[0]["offered_per_s"])}',
                      f'{best["recorded_per_s"] / rec[0]["offered_per_s"]:.1f}x',
                      'published = recorded'))
+    w = r.get('bag_writer', {}).get('figures')
+    if w:
+        us = w['us_per_message']
+        rows.append(('bag writer: us per recorded message (a lockstep tick\'s mix, zstd)',
+                     f'{us["McapWriter"]:.2f}', f'mcap package Writer {us["mcap Writer"]:.2f}',
+                     f'{w["speedup"]:.2f}x', 'same bytes'))
     c = r.get('campaign', {}).get('figures')
     if c:
         rows.append((f'run_campaign {c["spec"]}: flights/s, 2 local Dask workers vs 1',
@@ -308,7 +314,7 @@ def write_doc(results: dict, facts: dict, started: datetime.datetime, total_s: f
     out += ['', tuning_full_sentence(), '']
     out += ['## Details', '']
     for key in ('engine', 'controllers', 'attitude', 'lockstep', 'startup', 'realtime',
-                'recorder',
+                'recorder', 'bag_writer',
                 'tuning', 'campaign', 'versus'):
         if key not in results:      # a saved run from before the benchmark existed
             continue
@@ -365,6 +371,9 @@ def main(argv=None) -> int:
         results['recorder'] = run('Recorder throughput', [
             'bench/bench_recorder.py', '--seconds', '3' if q else '10', '--scales', '1', '4',
             '8', '16'], j / 'recorder.json')
+        results['bag_writer'] = run('Bag writer per message', [
+            'bench/bench_bag_writer.py', '--ticks', '5000' if q else '20000'],
+            j / 'bag_writer.json')
         results['tuning'] = run('Tuning objective', [
             'bench/bench_tuning.py', '--skip-full'], None)
         results['campaign'] = run('Monte Carlo campaign on local Dask workers', [

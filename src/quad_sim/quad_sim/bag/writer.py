@@ -9,14 +9,16 @@ out like rosbag2's MCAP storage plugin writes it (docs/design.md section 6):
   topic, ``message_encoding`` ``cdr``, metadata ``offered_qos_profiles``
   (YAML string, version-9 style) and ``topic_type_hash``;
 - zstd-compressed chunks with message indexes, chunk and metadata indexes in
-  the summary and no attachment index (the Python writer's empty attachment
-  index group is what ``pymcap-cli doctor`` flags);
+  the summary and no attachment index (an empty attachment index group is
+  what ``pymcap-cli doctor`` flags);
 - on :meth:`BagWriter.close`, a ``rosbag2`` metadata record holding
   ``serialized_metadata`` and the ``metadata.yaml`` file.
 
-Messages are written as the serialized CDR bytes given, never re-encoded.
+Messages are written as the serialized CDR bytes given, never re-encoded,
+by :class:`quad_sim.bag.mcap_writer.McapWriter` (the bytes the ``mcap``
+package's Writer writes, at a fraction of its cost per message).
 
-The Python MCAP writer keeps Schema/Channel records in the open chunk and
+That writer, like the ``mcap`` package's, keeps Schema/Channel records in the open chunk and
 drops a chunk that has no message, so: topics declared before the first
 message are registered at once (they reach the file with the first chunk),
 later ones with their first message, and a bag closed without any message is
@@ -46,8 +48,8 @@ from typing import Any
 
 import yaml
 from mcap import __version__ as MCAP_VERSION
-from mcap.writer import CompressionType, IndexType, Writer
 
+from quad_sim.bag.mcap_writer import COMPRESSIONS, McapWriter
 from quad_sim.bag.msgdefs import get_definition, normalize_type_name
 
 #: rosbag2 metadata version written (Jazzy).
@@ -56,20 +58,12 @@ METADATA_FILENAME = 'metadata.yaml'
 STORAGE_IDENTIFIER = 'mcap'
 ROS_DISTRO = 'jazzy'
 SERIALIZATION_FORMAT = 'cdr'
-LIBRARY = f'quad_sim.bag/0.1.0 (mcap-python/{MCAP_VERSION})'
+LIBRARY = f'quad_sim.bag/0.2.0 (mcap-python/{MCAP_VERSION} records)'
 
 #: rmw's RMW_DURATION_INFINITE as rosbag2 records it: {sec, nsec} of INT64_MAX ns.
 INFINITE_DURATION_NS = 2**63 - 1
 _INFINITE = {'sec': 9223372036, 'nsec': 854775807}
 
-# Chunk, message and metadata indexes; no attachment index (see module doc).
-_INDEX_TYPES = IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA
-
-_COMPRESSION = {
-    'zstd': CompressionType.ZSTD,
-    'lz4': CompressionType.LZ4,
-    'none': CompressionType.NONE,
-}
 
 # rmw's *_to_str spellings. SYSTEM_DEFAULT resolves to what the DDS layer
 # offers and the ROS graph reports for it (what rosbag2 records).
@@ -300,8 +294,8 @@ class _Topic:
 class _UnbufferedSink:
     """File-like sink that hands each write straight to the OS.
 
-    The mcap Writer wraps raw files in a BufferedWriter; bypassing user-space
-    buffering means every finished chunk is in the page cache, so it survives
+    No user-space buffering (the mcap package's Writer would wrap a raw file
+    in a BufferedWriter) means every finished chunk is in the page cache, so it survives
     SIGKILL of this process.
     """
 
@@ -386,8 +380,8 @@ class BagWriter:
             raise ValueError(f'chunk_size_bytes must be a positive int, got {chunk_size_bytes!r}')
         if flush_interval_s is not None and not flush_interval_s >= 0:
             raise ValueError(f'flush_interval_s must be None or >= 0, got {flush_interval_s!r}')
-        if compression not in _COMPRESSION:
-            raise ValueError(f'compression must be one of {sorted(_COMPRESSION)}, '
+        if compression not in COMPRESSIONS:
+            raise ValueError(f'compression must be one of {sorted(COMPRESSIONS)}, '
                              f'got {compression!r}')
         self.bag_dir = Path(bag_dir)
         self.custom_data = dict(custom_data) if custom_data else None
@@ -402,31 +396,18 @@ class BagWriter:
         self._start_ns: int | None = None
         self._end_ns: int | None = None
         self._closed = False
-        self._compression = _COMPRESSION[compression]
-        self._open_chunk_messages = 0  # messages in the chunk not yet on disk
+        self._compression = compression
         self._sink = _UnbufferedSink(self.mcap_path)
         self._writer = self._new_writer(chunk_size_bytes=chunk_size_bytes)
         self._last_flush = time.monotonic()
 
-    def _new_writer(self, chunk_size_bytes: int | None) -> Writer:
+    def _new_writer(self, chunk_size_bytes: int | None) -> McapWriter:
         """Start an MCAP writer on the sink; ``None`` = unchunked (empty bags)."""
-        chunked = chunk_size_bytes is not None
-        has_topics = bool(self._topics)
-        writer = Writer(
-            self._sink,
-            chunk_size=chunk_size_bytes or 1,
-            compression=self._compression,
-            index_types=_INDEX_TYPES if chunked else IndexType.METADATA,
+        writer = McapWriter(
+            self._sink, chunk_size=chunk_size_bytes, compression=self._compression,
             # An empty summary group still gets a summary offset, which
             # `pymcap-cli doctor` reports; an empty bag may have no topics.
-            repeat_channels=chunked or has_topics,
-            repeat_schemas=chunked or has_topics,
-            use_chunking=chunked,
-            use_statistics=True,
-            use_summary_offsets=True,
-            enable_crcs=True,
-            enable_data_crcs=True,
-        )
+            repeat_definitions=chunk_size_bytes is not None or bool(self._topics))
         writer.start(profile='ros2', library=LIBRARY)
         return writer
 
@@ -555,15 +536,21 @@ class BagWriter:
         BagClosedError
             After :meth:`close`.
         """
-        if not isinstance(data, (bytes, bytearray, memoryview)):
-            raise TypeError(f'data for {topic} must be serialized bytes, got '
-                            f'{type(data).__name__}; use rclpy.serialization.serialize_message')
+        if type(data) is not bytes:
+            if not isinstance(data, (bytes, bytearray, memoryview)):
+                raise TypeError(f'data for {topic} must be serialized bytes, got '
+                                f'{type(data).__name__}; use '
+                                'rclpy.serialization.serialize_message')
+            data = bytes(data)
         publish_time_ns = log_time_ns if publish_time_ns is None else publish_time_ns
-        for label, value in (('log_time_ns', log_time_ns), ('publish_time_ns', publish_time_ns)):
-            if not isinstance(value, int) or not 0 <= value < 2**64:
-                raise ValueError(f'{label} for {topic} must be an int in [0, 2**64), '
-                                 f'got {value!r}')
-        payload = data if isinstance(data, bytes) else bytes(data)
+        # The common case in one test per time; the loop only to say which is wrong.
+        if not (type(log_time_ns) is int and type(publish_time_ns) is int
+                and 0 <= log_time_ns < 2**64 and 0 <= publish_time_ns < 2**64):
+            for label, value in (('log_time_ns', log_time_ns),
+                                 ('publish_time_ns', publish_time_ns)):
+                if not isinstance(value, int) or not 0 <= value < 2**64:
+                    raise ValueError(f'{label} for {topic} must be an int in [0, 2**64), '
+                                     f'got {value!r}')
         with self._lock:
             self._check_open()
             entry = self._topics.get(topic)
@@ -572,24 +559,21 @@ class BagWriter:
                                         'call add_topic() first')
             if entry.channel_id is None:
                 self._register(entry)
-            written_before = self._sink.tell()
-            self._writer.add_message(channel_id=entry.channel_id, log_time=log_time_ns,
-                                     data=payload, publish_time=publish_time_ns,
-                                     sequence=sequence & 0xFFFFFFFF)
-            # The sink only moves when a full chunk (including this message) is written.
-            self._open_chunk_messages = (0 if self._sink.tell() != written_before
-                                         else self._open_chunk_messages + 1)
+            self._writer.add_message(entry.channel_id, log_time_ns, data, publish_time_ns,
+                                     sequence & 0xFFFFFFFF)
             entry.message_count += 1
             self._message_count += 1
-            self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns,
-                                                                            log_time_ns)
-            self._end_ns = log_time_ns if self._end_ns is None else max(self._end_ns, log_time_ns)
+            if self._start_ns is None:
+                self._start_ns = self._end_ns = log_time_ns
+            elif log_time_ns < self._start_ns:
+                self._start_ns = log_time_ns
+            elif log_time_ns > self._end_ns:
+                self._end_ns = log_time_ns
             if self._flush_interval_s is not None:
                 now = time.monotonic()
                 if now - self._last_flush >= self._flush_interval_s:
                     self._writer.flush()
                     self._last_flush = now
-                    self._open_chunk_messages = 0
 
     def flush(self) -> None:
         """Finish the open chunk now, so that everything written so far is on disk."""
@@ -597,7 +581,6 @@ class BagWriter:
             self._check_open()
             self._writer.flush()
             self._last_flush = time.monotonic()
-            self._open_chunk_messages = 0
 
     # -- closing ---------------------------------------------------------------
 
@@ -664,7 +647,7 @@ class BagWriter:
                     self._schema_ids.clear()
                     for topic in self._topics.values():
                         self._register(topic)
-                elif self._open_chunk_messages:
+                elif self._writer.open_chunk_messages:
                     # Topics declared after the last flush that never got a message
                     # ride in the final chunk; with no open chunk they appear in
                     # metadata.yaml only (a channel must not be in the summary alone).
