@@ -233,6 +233,7 @@ class QuadSimNode(Node):
         self.ticks_without_command = 0          # lockstep: consecutive
         self.last_command_wall_s: Optional[float] = None   # realtime
         self.newest_command_ns = -1              # realtime: for the time-order check
+        self.wrench_messages = 0                 # taken on /quad/wrench_cmd, valid or not
         self.throttled = ThrottledLog(self.get_logger())
         self.counters = {'ticks': 0, 'missed_deadlines': 0, 'rejected_messages': 0,
                          'late_events': 0, 'saturated_ticks': 0,
@@ -335,6 +336,7 @@ class QuadSimNode(Node):
                 f'{self._now_ns() * 1e-9:.3f} s; applied at once'))
 
     def _on_wrench(self, data: bytes) -> None:
+        self.wrench_messages += 1
         try:
             stamp_ns, command = wrench_command_from_bytes(data, self.limits)
         except InvalidMessage as exc:
@@ -565,15 +567,22 @@ class QuadSimNode(Node):
             if last_tick is not None and tick >= last_tick:
                 self.ticking_until = time.monotonic()
                 break
-            self.gate.open_tick(tick, time.monotonic())
-            releases = self.gate.poll(time.monotonic())
+            opened_s = time.monotonic()
+            self.gate.open_tick(tick, opened_s)
+            releases = self.gate.poll(opened_s)
             # Wake up at least once per deadline, so that short deadlines stay short.
             spin_s = min(0.1, self.gate.deadline_timeout_s)
+            deadline_s = opened_s + self.gate.deadline_timeout_s
             while not releases:
                 if stop:
                     return
+                heard = self.wrench_messages
                 executor.spin_once(timeout_sec=spin_s)
-                releases = self.gate.poll(time.monotonic())
+                # Only a wrench or the deadline can release the tick; composed, most
+                # callbacks spun here are the other nodes' (5 or 6 a tick), not ours.
+                now_s = time.monotonic()
+                if self.wrench_messages != heard or now_s >= deadline_s:
+                    releases = self.gate.poll(now_s)
             (release,) = releases
             if release.missed_deadline:
                 self.counters['missed_deadlines'] += 1
