@@ -16,12 +16,11 @@ from __future__ import annotations
 from typing import Sequence
 
 from builtin_interfaces.msg import Duration
-from geometry_msgs.msg import (InertiaStamped, PoseStamped, QuaternionStamped, Transform,
-                               Twist, Vector3Stamped)
+from geometry_msgs.msg import InertiaStamped, PoseStamped, Transform, Twist
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from quad_common.conversions import (InvalidMessage, ns_to_stamp, quaternion_msg,
-                                     received_stamp_ns, require_frame, vector3_msg)
+from quad_common.conversions import (InvalidMessage, ns_to_stamp, quaternion_bytes,
+                                     received_stamp_ns, require_frame, vector3_bytes)
 from quad_common.conversions import mass_estimate_from_msg as _mass_estimate_from_msg
 from quad_common.rotations import euler_to_quaternion
 from quad_common.topics import BODY_FRAME, WORLD_FRAME
@@ -123,26 +122,26 @@ def trajectory_msg(time_ns: int, points: Sequence[TrajectoryPoint],
 
 
 # -- outputs ---------------------------------------------------------------
-def attitude_setpoint_msg(time_ns: int, attitude_rpy_rad: Sequence[float]) -> QuaternionStamped:
+def attitude_setpoint_bytes(time_ns: int, attitude_rpy_rad: Sequence[float]) -> bytes:
     """``/quad/attitude_setpoint``: ZYX (roll, pitch, yaw) rad -> quaternion in ``world``."""
-    return quaternion_msg(time_ns, WORLD_FRAME, euler_to_quaternion(*attitude_rpy_rad))
+    return quaternion_bytes(time_ns, WORLD_FRAME, euler_to_quaternion(*attitude_rpy_rad))
 
 
-def thrust_setpoint_msg(time_ns: int, thrust_n: float) -> Vector3Stamped:
+def thrust_setpoint_bytes(time_ns: int, thrust_n: float) -> bytes:
     """``/quad/thrust_setpoint``: (0, 0, U1) N in ``base_link``."""
-    return vector3_msg(time_ns, BODY_FRAME, (0.0, 0.0, thrust_n))
+    return vector3_bytes(time_ns, BODY_FRAME, (0.0, 0.0, thrust_n))
 
 
-def altitude_terms_msg(time_ns: int, terms: AltitudeTerms) -> Vector3Stamped:
+def altitude_terms_bytes(time_ns: int, terms: AltitudeTerms) -> bytes:
     """``/quad/position_controller/altitude_terms``: (z8 m/s, B_z m/s^2, z7 m), ``world``."""
-    return vector3_msg(time_ns, WORLD_FRAME, (terms.z8_m_s, terms.bracket_z_m_s2, terms.z7_m))
+    return vector3_bytes(time_ns, WORLD_FRAME, (terms.z8_m_s, terms.bracket_z_m_s2, terms.z7_m))
 
 
-def tracking_errors_msg(time_ns: int, errors_m: Sequence[float]) -> Vector3Stamped:
+def tracking_errors_bytes(time_ns: int, errors_m: Sequence[float]) -> bytes:
     """``/quad/position_controller/tracking_errors``: (z9, z11, z7) m, ``world``."""
-    return vector3_msg(time_ns, WORLD_FRAME, errors_m)
+    return vector3_bytes(time_ns, WORLD_FRAME, errors_m)
 
 
-def disturbance_estimate_msg(time_ns: int, force_n: Sequence[float]) -> Vector3Stamped:
+def disturbance_estimate_bytes(time_ns: int, force_n: Sequence[float]) -> bytes:
     """``/quad/disturbance_estimate``: D_hat (x, y, z) N, ``world``."""
-    return vector3_msg(time_ns, WORLD_FRAME, force_n)
+    return vector3_bytes(time_ns, WORLD_FRAME, force_n)

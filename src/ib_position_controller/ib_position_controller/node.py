@@ -103,11 +103,11 @@ from quad_common.node_base import TickedNode, run_node
 from quad_common.params import declare_specs, reject_unknown_overrides
 from quad_common.qos import EVENT_QOS
 
-from ib_position_controller.conversions import (altitude_terms_msg, attitude_setpoint_msg,
-                                                disturbance_estimate_msg,
+from ib_position_controller.conversions import (altitude_terms_bytes, attitude_setpoint_bytes,
+                                                disturbance_estimate_bytes,
                                                 mass_estimate_from_msg,
-                                                pose_setpoint_from_msg, thrust_setpoint_msg,
-                                                tracking_errors_msg, trajectory_from_msg)
+                                                pose_setpoint_from_msg, thrust_setpoint_bytes,
+                                                tracking_errors_bytes, trajectory_from_msg)
 from ib_position_controller.geofence import Geofence
 from ib_position_controller.stage import (NODE_NAME, PARAMETERS, InvalidSetpoint,
                                           build_position_stage, controller_state)
@@ -213,14 +213,14 @@ class PositionControllerNode(TickedNode):
         self._last_good = out
         command = out.command
         # The attitude controller waits for these two: publish them first.
-        self.pub_attitude.publish(attitude_setpoint_msg(stamp_ns,
+        self.pub_attitude.publish(attitude_setpoint_bytes(stamp_ns,
                                                         command.attitude_setpoint_rpy_rad))
-        self.pub_thrust.publish(thrust_setpoint_msg(stamp_ns, command.thrust_n))
+        self.pub_thrust.publish(thrust_setpoint_bytes(stamp_ns, command.thrust_n))
         if self.pub_terms is not None:
-            self.pub_terms.publish(altitude_terms_msg(stamp_ns, command.altitude_terms))
-        self.pub_disturbance.publish(disturbance_estimate_msg(stamp_ns,
+            self.pub_terms.publish(altitude_terms_bytes(stamp_ns, command.altitude_terms))
+        self.pub_disturbance.publish(disturbance_estimate_bytes(stamp_ns,
                                                               command.disturbance_estimate_n))
-        self.pub_errors.publish(tracking_errors_msg(stamp_ns, command.tracking_errors_m))
+        self.pub_errors.publish(tracking_errors_bytes(stamp_ns, command.tracking_errors_m))
         for text in out.warnings:
             self.get_logger().warning(text)
         if self.stage.setpoints_applied != self.counters['setpoints_applied']:

@@ -12,6 +12,8 @@ import math
 
 import pytest
 import rclpy
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.serialization import deserialize_message
 
 from ib_position_controller.node import PositionControllerNode
 
@@ -24,8 +26,10 @@ def node_publishing_into(lease, thrusts: list):
     rclpy.init(domain_id=lease.domain_id)
     try:
         node = PositionControllerNode()
-        node.pub_thrust.publish = lambda msg: thrusts.append(msg.vector.z)
-        node.pub_attitude.publish = lambda msg: None
+        # The node publishes CDR bytes (quad_common.cdr): read them back as the topic's type.
+        node.pub_thrust.publish = lambda data: thrusts.append(
+            deserialize_message(data, Vector3Stamped).vector.z)
+        node.pub_attitude.publish = lambda data: None
         yield node
         node.destroy_node()
     finally:

@@ -11,11 +11,11 @@ field and value.
 
 from __future__ import annotations
 
-from geometry_msgs.msg import InertiaStamped, Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 
-from quad_common.conversions import (InvalidMessage, inertia_msg, received_stamp_ns,
+from quad_common.conversions import (InvalidMessage, inertia_bytes, received_stamp_ns,
                                      require_finite, require_frame, require_within,
-                                     vector3_from_msg, vector3_msg, wrench_command_from_msg)
+                                     vector3_bytes, vector3_from_msg, wrench_command_from_msg)
 from quad_common.limits import MAX_ABS_ALTITUDE_TERM, InputLimits
 from quad_common.topics import BODY_FRAME, WORLD_FRAME
 
@@ -46,17 +46,17 @@ def wrench_command_with_stamp_from_msg(msg: WrenchStamped,
     return received_stamp_ns(msg.header.stamp), wrench_command_from_msg(msg, limits)
 
 
-def mass_estimate_msg(time_ns: int, estimate: MassEstimate) -> InertiaStamped:
+def mass_estimate_bytes(time_ns: int, estimate: MassEstimate) -> bytes:
     """``/quad/mass_estimate``: m_hat in ``inertia.m``, kg, ``base_link``."""
-    return inertia_msg(time_ns, BODY_FRAME, estimate.mass_kg)
+    return inertia_bytes(time_ns, BODY_FRAME, estimate.mass_kg)
 
 
-def status_msg(time_ns: int, estimate: MassEstimate) -> Vector3Stamped:
+def status_bytes(time_ns: int, estimate: MassEstimate) -> bytes:
     """``/quad/mass_estimator/status``: x = valid (1 or 0), y = std, kg, z = rate, kg/s.
 
     ``y`` is NaN when the method has no uncertainty (the Lyapunov law).
     """
-    return vector3_msg(time_ns, BODY_FRAME, (1.0 if estimate.valid else 0.0,
+    return vector3_bytes(time_ns, BODY_FRAME, (1.0 if estimate.valid else 0.0,
                                              estimate.std_kg, estimate.rate_kg_s))
 
 

@@ -116,8 +116,8 @@ from quad_common.params import declare_specs, reject_unknown_overrides
 from quad_common.qos import EVENT_QOS, STREAM_QOS
 
 from mass_estimator.config import MassEstimate
-from mass_estimator.conversions import (altitude_terms_from_msg, mass_estimate_msg,
-                                        status_msg, wrench_command_with_stamp_from_msg)
+from mass_estimator.conversions import (altitude_terms_from_msg, mass_estimate_bytes,
+                                        status_bytes, wrench_command_with_stamp_from_msg)
 from mass_estimator.stage import (NODE_NAME, PARAMETERS, StampedWindow,
                                   build_estimator_stage)
 
@@ -228,8 +228,8 @@ class MassEstimatorNode(TickedNode):
         if estimate is None:
             # The core refused the step (its state unchanged): hold m_hat, flagged invalid.
             estimate = MassEstimate(self.stage.mass_kg, False, math.nan, 0.0)
-        self.pub_mass.publish(mass_estimate_msg(stamp_ns, estimate))
-        self.pub_status.publish(status_msg(stamp_ns, estimate))
+        self.pub_mass.publish(mass_estimate_bytes(stamp_ns, estimate))
+        self.pub_status.publish(status_bytes(stamp_ns, estimate))
         if self.stage.last_stale_age_s is not None:
             self.counters['stale_terms'] = self.stage.stale_terms
             self.throttled.warn('stale_terms', (

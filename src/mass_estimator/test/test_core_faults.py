@@ -10,6 +10,8 @@ leased domain) and its tick is called directly.
 import math
 
 import rclpy
+from geometry_msgs.msg import InertiaStamped, Vector3Stamped
+from rclpy.serialization import deserialize_message
 
 from quad_common.config import load_vehicle
 
@@ -22,8 +24,11 @@ G = load_vehicle().gravity_m_s2
 def _node():
     node = MassEstimatorNode()
     published, valid = [], []
-    node.pub_mass.publish = lambda msg: published.append(msg.inertia.m)
-    node.pub_status.publish = lambda msg: valid.append(msg.vector.x)
+    # The node publishes CDR bytes (quad_common.cdr): read them back as the topics' types.
+    node.pub_mass.publish = lambda data: published.append(
+        deserialize_message(data, InertiaStamped).inertia.m)
+    node.pub_status.publish = lambda data: valid.append(
+        deserialize_message(data, Vector3Stamped).vector.x)
     return node, published, valid
 
 

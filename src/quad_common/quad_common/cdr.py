@@ -39,6 +39,9 @@ _POSE = struct.Struct('<7d')
 _TWIST = struct.Struct('<6d')
 _COVARIANCE_BYTES = 36 * 8
 _VECTOR3_PAIR = struct.Struct('<6d')
+_VECTOR3 = struct.Struct('<3d')
+_QUATERNION = struct.Struct('<4d')
+_INERTIA = struct.Struct('<10d')     # m, com (3), ixx, ixy, ixz, iyy, iyz, izz
 
 
 class CdrError(ValueError):
@@ -133,12 +136,34 @@ def encode_clock(time_ns: int) -> bytes:
     return _ENCAPSULATION + _STAMP.pack(sec, nanosec)
 
 
-def encode_wrench_stamped(time_ns: int, frame_id: str, force, torque) -> bytes:
-    """Serialized ``geometry_msgs/WrenchStamped``."""
+def _stamped(time_ns: int, frame_id: str, layout: struct.Struct, values) -> bytes:
+    """A Header, then doubles (8-aligned): every ``*Stamped`` message of doubles."""
     body = _header(time_ns, frame_id)
     _pad(body, 8)
-    body += _VECTOR3_PAIR.pack(*force, *torque)
+    body += layout.pack(*values)
     return _ENCAPSULATION + bytes(body)
+
+
+def encode_wrench_stamped(time_ns: int, frame_id: str, force, torque) -> bytes:
+    """Serialized ``geometry_msgs/WrenchStamped``."""
+    return _stamped(time_ns, frame_id, _VECTOR3_PAIR, (*force, *torque))
+
+
+def encode_vector3_stamped(time_ns: int, frame_id: str, xyz) -> bytes:
+    """Serialized ``geometry_msgs/Vector3Stamped``."""
+    return _stamped(time_ns, frame_id, _VECTOR3, xyz)
+
+
+def encode_quaternion_stamped(time_ns: int, frame_id: str, xyzw) -> bytes:
+    """Serialized ``geometry_msgs/QuaternionStamped`` ((x, y, z, w))."""
+    return _stamped(time_ns, frame_id, _QUATERNION, xyzw)
+
+
+def encode_inertia_stamped(time_ns: int, frame_id: str, mass_kg: float, com_m,
+                           inertia_kg_m2) -> bytes:
+    """Serialized ``geometry_msgs/InertiaStamped``; ``inertia_kg_m2`` is
+    (ixx, ixy, ixz, iyy, iyz, izz)."""
+    return _stamped(time_ns, frame_id, _INERTIA, (mass_kg, *com_m, *inertia_kg_m2))
 
 
 def decode_wrench_stamped(data: bytes):

@@ -20,7 +20,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from quad_common.cdr import (CdrError, decode_odometry, decode_wrench_stamped, encode_clock,
-                             encode_joint_state, encode_odometry, encode_wrench_stamped)
+                             encode_inertia_stamped, encode_joint_state, encode_odometry,
+                             encode_quaternion_stamped, encode_vector3_stamped,
+                             encode_wrench_stamped)
 from quad_common.limits import InputLimits, norm_beyond
 from quad_common.rotations import NotUnitQuaternion, unit_quaternion
 from quad_common import state
@@ -294,6 +296,12 @@ def inertia_msg(time_ns: int, frame_id: str, mass_kg: float, com_m=(0.0, 0.0, 0.
     return msg
 
 
+def inertia_bytes(time_ns: int, frame_id: str, mass_kg: float) -> bytes:
+    """Serialized :func:`inertia_msg` of a point mass (100 Hz), fast (:mod:`quad_common.cdr`)."""
+    return encode_inertia_stamped(time_ns, frame_id, float(mass_kg), (0.0, 0.0, 0.0),
+                                  (0.0,) * 6)
+
+
 def mass_in_range(field: str, mass_kg: float, low_kg: float, high_kg: float) -> float:
     """Return ``mass_kg`` or raise InvalidMessage unless it lies in [low_kg, high_kg]."""
     if not low_kg <= mass_kg <= high_kg:
@@ -332,6 +340,11 @@ def vector3_msg(time_ns: int, frame_id: str, xyz) -> Vector3Stamped:
     return msg
 
 
+def vector3_bytes(time_ns: int, frame_id: str, xyz) -> bytes:
+    """Serialized :func:`vector3_msg` (100 Hz outputs), fast (:mod:`quad_common.cdr`)."""
+    return encode_vector3_stamped(time_ns, frame_id, [float(c) for c in xyz])
+
+
 def vector3_from_msg(msg: Vector3Stamped, frames: Sequence[str]) -> tuple[float, float, float]:
     """Validated vector of a Vector3Stamped in one of ``frames``."""
     require_frame('header.frame_id', msg.header.frame_id, frames)
@@ -346,6 +359,11 @@ def quaternion_msg(time_ns: int, frame_id: str, quaternion_xyzw) -> QuaternionSt
     q = msg.quaternion
     q.x, q.y, q.z, q.w = (float(c) for c in quaternion_xyzw)
     return msg
+
+
+def quaternion_bytes(time_ns: int, frame_id: str, quaternion_xyzw) -> bytes:
+    """Serialized :func:`quaternion_msg` (100 Hz), fast (:mod:`quad_common.cdr`)."""
+    return encode_quaternion_stamped(time_ns, frame_id, [float(c) for c in quaternion_xyzw])
 
 
 def quaternion_from_msg(msg: QuaternionStamped) -> tuple[float, float, float, float]:

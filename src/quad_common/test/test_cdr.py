@@ -1,18 +1,21 @@
-"""The fast codecs (odometry, clock, rotor speeds, wrench) produce and read rclpy's CDR."""
+"""The fast codecs (odometry, clock, rotor speeds, wrench, the 100 Hz outputs) produce and read
+rclpy's CDR."""
 
 import math
 
 import pytest
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import InertiaStamped, QuaternionStamped, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from rclpy.serialization import deserialize_message, serialize_message
 
 from quad_common.cdr import CdrError, decode_odometry, stamp_ns_of
-from quad_common.conversions import (InvalidMessage, clock_bytes, clock_msg, odometry_bytes,
-                                     odometry_from_bytes, odometry_from_msg, odometry_msg,
-                                     received_stamp_ns, rotor_speeds_bytes, rotor_speeds_msg,
+from quad_common.conversions import (InvalidMessage, clock_bytes, clock_msg, inertia_bytes,
+                                     inertia_msg, odometry_bytes, odometry_from_bytes,
+                                     odometry_from_msg, odometry_msg, quaternion_bytes,
+                                     quaternion_msg, received_stamp_ns, rotor_speeds_bytes,
+                                     rotor_speeds_msg, vector3_bytes, vector3_msg,
                                      wrench_command_bytes, wrench_command_from_bytes,
                                      wrench_command_from_msg, wrench_command_msg)
 
@@ -55,6 +58,23 @@ def test_rotor_speed_bytes_are_the_joint_state_message():
     speeds = (400.0, 401.5, -402.25, 1e-300)
     data = rotor_speeds_bytes(STATE[0], speeds)
     assert deserialize_message(data, JointState) == rotor_speeds_msg(STATE[0], speeds)
+
+
+@pytest.mark.parametrize('fast, typed, message_type', [
+    (vector3_bytes(STATE[0], 'world', (1.5, -2.0, 3.0)),
+     vector3_msg(STATE[0], 'world', (1.5, -2.0, 3.0)), Vector3Stamped),
+    (quaternion_bytes(STATE[0], 'world', (0.0, 0.0, 0.6, 0.8)),
+     quaternion_msg(STATE[0], 'world', (0.0, 0.0, 0.6, 0.8)), QuaternionStamped),
+    (inertia_bytes(STATE[0], 'base_link', 25.5), inertia_msg(STATE[0], 'base_link', 25.5),
+     InertiaStamped),
+])
+def test_the_100_hz_outputs_bytes_are_their_typed_messages(fast, typed, message_type):
+    assert deserialize_message(fast, message_type) == typed
+    reference = serialize_message(typed)
+    assert len(fast) == len(reference)
+    # Equal but for the padding, which rclpy's serialize_message leaves unzeroed.
+    differing = [i for i, (a, b) in enumerate(zip(fast, reference)) if a != b]
+    assert all(fast[i] == 0 for i in differing) and len(differing) <= 7
 
 
 def test_wrench_bytes_are_the_command_message_and_read_back_alike():
