@@ -138,14 +138,16 @@ def test_restart_on_failure_restarts_each_controller_and_the_vehicle_flies_on(tm
     the program (lockstep: before tick 0) is not a failure, with or without
     ``--restart-on-failure``.
 
-    A restarted process now and then receives nothing over Fast DDS shared
-    memory after its predecessor was killed (Fast DDS 2.14, the version of
-    these wheels; eProsima/Fast-DDS#5053 and #5469 report the same): about
-    one run in eight here, a restarted node matched its links and heard
-    nothing for 24 s. The orchestrator then finds it silent and restarts it
-    again, which is the recovery this test requires; so a node may have
-    been restarted more than once, and a position controller restarted again
-    after the player died has no setpoint to fly to (it holds where it is).
+    A restarted process used to receive nothing over Fast DDS shared memory
+    now and then after its predecessor was killed (Fast DDS 2.14, these
+    wheels; eProsima/Fast-DDS#5053): it took the dead process's participant
+    id and, with it, its shared-memory port. Each restart now has an id of
+    its own (``quad_common.isolation.restart_profile``; checked below). Should
+    a restart still hear nothing, the orchestrator finds it silent and
+    restarts it again, which is the recovery this test requires; so a node
+    may have been restarted more than once, and a position controller
+    restarted again after the player died has no setpoint to fly to (it
+    holds where it is).
     """
     duration_s = 8.0
     run = start_run_scenario(tmp_path, 'constant_mass', '--no-report', '--duration',
@@ -180,6 +182,10 @@ def test_restart_on_failure_restarts_each_controller_and_the_vehicle_flies_on(tm
         assert f'WARNING: {node}: was restarted {restarts[node]} time' in log, log
         last = (tmp_path / 'logs' / f'{node}.restart-{restarts[node]}.log').read_text()
         assert 'QUAD_SUMMARY' in last                       # it ran to the end of the run
+    # Every restart took a Fast DDS participant id of its own.
+    ids = [re.search(r'<participantID>(\d+)</participantID>', path.read_text()).group(1)
+           for path in sorted((tmp_path / 'logs').glob('*.restart-*.fastdds.xml'))]
+    assert len(ids) == sum(restarts.values()) and len(set(ids)) == len(ids), ids
     assert 'note: scenario_player exited with code -9' in log
     # Before it died, the player sent the restarted position controller its setpoint again.
     assert 'new subscriber on /quad/setpoint/pose: sent its 1 stamped setpoints again' in \

@@ -17,6 +17,7 @@ import signal
 import sys
 import subprocess
 import time
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
@@ -240,22 +241,70 @@ class NodeProcess:
 def start_node(lease: DomainLease, package: str, executable: str, log_dir: Path,
                params: Optional[dict] = None, args: Optional[list[str]] = None,
                name: Optional[str] = None,
-               spawn: Optional[Callable[[list[str], dict, Path], object]] = None
-               ) -> NodeProcess:
+               spawn: Optional[Callable[[list[str], dict, Path], object]] = None,
+               env: Optional[dict] = None) -> NodeProcess:
     """Start ``package``/``executable`` on the lease's domain with ``-p`` parameters.
 
     ``spawn(command, env, log_path)``: what starts the process instead of a
     fresh ``subprocess.Popen`` (``run_scenario``'s fork server,
     :mod:`quad_sim.forkserver`): a Popen-like object whose output goes to
-    ``log_path``.
+    ``log_path``. ``env``: variables set for this process only.
     """
     command = [str(find_executable(package, executable))] + list(args or [])
     if params:
         command += ['--ros-args', *parameter_arguments(params)]
     name = name or executable
     log_path = Path(log_dir) / f'{name}.log'
-    process = (spawn or spawn_fresh)(command, lease.env(), log_path)
+    process = (spawn or spawn_fresh)(command, {**lease.env(), **(env or {})}, log_path)
     return NodeProcess(name, process, log_path)
+
+
+#: Fast DDS participant ids for restarted node processes (:func:`restart_profile`):
+#: clear of the ids a run's own participants get (0, 1, ... in start order), and
+#: below 60, so that their ports stay in the domain's range.
+RESTART_PARTICIPANT_IDS = range(30, 60)
+PROFILES_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+_PROFILES_NS = 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'
+
+
+def restart_profile(participant_id: int, out_path: Path, base: Optional[Path] = None) -> Path:
+    """Write a Fast DDS profile file for a restarted node: ``base``'s, with its own participant id.
+
+    ``base`` defaults to the file this process's ``FASTRTPS_DEFAULT_PROFILES_FILE``
+    names (config/fastdds.xml), whose profiles are kept; the default
+    participant profile gets ``participant_id`` (created if absent).
+
+    Why: Fast DDS gives a new participant the lowest free id, so a node
+    restarted after a kill gets its dead predecessor's, and with it the
+    shared-memory port the dead one left behind. Opening that port, Fast DDS
+    2.14 (these wheels) removes it as a zombie while the other processes go on
+    writing into the removed segment, and the new process hears nothing
+    (eProsima/Fast-DDS#5053; the fix, PR #4728, is not in 2.14). Measured
+    here, a subscriber stopped (SIGSTOP), killed and started again beside a
+    500 Hz publisher: 8 of 42 restarts heard nothing with the reused id, 0 of
+    32 with an id of their own.
+    """
+    ET.register_namespace('', _PROFILES_NS)
+    if base is None and os.environ.get(PROFILES_ENV):
+        base = Path(os.environ[PROFILES_ENV])
+    root = (ET.parse(base).getroot() if base is not None
+            else ET.Element(f'{{{_PROFILES_NS}}}profiles'))
+    participant = next((p for p in root.iter(f'{{{_PROFILES_NS}}}participant')
+                        if p.get('is_default_profile') == 'true'), None)
+    if participant is None:
+        participant = ET.SubElement(root, f'{{{_PROFILES_NS}}}participant',
+                                    profile_name='quad_restarted_participant',
+                                    is_default_profile='true')
+    rtps = participant.find(f'{{{_PROFILES_NS}}}rtps')
+    if rtps is None:
+        rtps = ET.SubElement(participant, f'{{{_PROFILES_NS}}}rtps')
+    element = rtps.find(f'{{{_PROFILES_NS}}}participantID')
+    if element is None:
+        element = ET.SubElement(rtps, f'{{{_PROFILES_NS}}}participantID')
+    element.text = str(int(participant_id))
+    ET.indent(root)
+    ET.ElementTree(root).write(out_path, encoding='UTF-8', xml_declaration=True)
+    return Path(out_path)
 
 
 def spawn_fresh(command: list[str], env: dict, log_path: Path) -> subprocess.Popen:

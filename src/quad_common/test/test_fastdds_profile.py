@@ -1,10 +1,13 @@
-"""The project's Fast DDS profile (config/fastdds.xml) is loaded and parses."""
+"""The project's Fast DDS profile (config/fastdds.xml) is loaded and parses; a restarted
+node's copy of it gives the node the participant id it names."""
 
 import os
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
+
+from quad_common.isolation import restart_profile
 
 NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
 
@@ -36,3 +39,33 @@ def test_fast_dds_accepts_the_profile(tmp_path):
     result = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
                             text=True, timeout=60)
     assert 'XMLPARSER' in result.stdout + result.stderr
+
+
+def test_a_restart_profile_keeps_the_project_profile_and_sets_the_participant_id(tmp_path):
+    path = restart_profile(37, tmp_path / 'restart.xml')
+    root = ET.parse(path).getroot()
+    period = root.find(f'{NS}data_writer/{NS}times/{NS}heartbeatPeriod/{NS}nanosec')
+    assert period.text == '100000000'                  # config/fastdds.xml's writer
+    (participant,) = [p for p in root.iter(f'{NS}participant')
+                      if p.get('is_default_profile') == 'true']
+    assert participant.find(f'{NS}rtps/{NS}participantID').text == '37'
+    # A base with a default participant profile of its own gets the id there.
+    again = restart_profile(38, tmp_path / 'again.xml', base=path)
+    participants = list(ET.parse(again).getroot().iter(f'{NS}participant'))
+    assert [p.find(f'{NS}rtps/{NS}participantID').text for p in participants] == ['38']
+
+
+def test_a_process_started_with_a_restart_profile_takes_that_participant_id(tmp_path, lease):
+    """Its shared-memory port is the one RTPS assigns to that id (7400 + 250 d + 11 + 2 id)."""
+    code = ('import rclpy, time; from std_msgs.msg import Bool; rclpy.init(); '
+            'n = rclpy.create_node("restart_check"); n.create_publisher(Bool, "x", 1); '
+            'print(sorted({l.split()[-1] for l in open("/proc/self/maps") '
+            'if "fastrtps_port" in l}))')
+    env = lease.env()
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(restart_profile(41, tmp_path / 'r.xml'))
+    result = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 0, result.stdout + result.stderr
+    port = 7400 + 250 * lease.domain_id + 11 + 2 * 41
+    assert f'/dev/shm/fastrtps_port{port}' in result.stdout, \
+        result.stdout

@@ -110,7 +110,8 @@ from typing import Optional
 from quad_common import topics
 from quad_common.config import ConfigError, config_dir, load_schedule, load_vehicle
 from quad_common.interrupts import DeferredInterrupt
-from quad_common.isolation import DomainLease, NodeProcess, OwnContext, start_node
+from quad_common.isolation import (PROFILES_ENV, RESTART_PARTICIPANT_IDS, DomainLease,
+                                   NodeProcess, OwnContext, restart_profile, start_node)
 from quad_common.node_base import SUMMARY_MARKER
 from quad_common.summary import summary_line
 
@@ -526,15 +527,22 @@ def command_line_parameters(scenario: Scenario, controller_set: str, mode: str, 
 
 
 def _start(lease: DomainLease, plan: NodePlan, log_dir: Path, restart: int = 0,
-           extra_params: Optional[dict] = None, spawn=None) -> NodeProcess:
+           extra_params: Optional[dict] = None, spawn=None,
+           participant_id: Optional[int] = None) -> NodeProcess:
     """Start one planned node; restart N logs to ``<node>.restart-N.log``.
 
     ``spawn``: what starts the process (:func:`quad_common.isolation.start_node`).
+    ``participant_id``: its Fast DDS participant id (a restart's own, written
+    to ``<node>.restart-N.fastdds.xml``: :func:`quad_common.isolation.restart_profile`).
     """
     log_name = f'{plan.name}.restart-{restart}' if restart else plan.name
+    env = None
+    if participant_id is not None:
+        profile = restart_profile(participant_id, log_dir / f'{log_name}.fastdds.xml')
+        env = {PROFILES_ENV: str(profile)}
     return start_node(lease, plan.package, plan.executable, log_dir,
                       params={**plan.params, **(extra_params or {})},
-                      args=list(plan.args), name=log_name, spawn=spawn)
+                      args=list(plan.args), name=log_name, spawn=spawn, env=env)
 
 
 def _tail(process: NodeProcess, lines: int = LOG_TAIL_LINES) -> str:
@@ -977,7 +985,11 @@ def fly(scenario: Scenario, controller_set: str, mode: str, duration_s: float, o
                 mass_kg = _last_mass_estimate_kg(watcher.last_data.get(name))
                 if mass_kg is not None:
                     extra['initial_mass_kg'] = mass_kg
-            processes[name] = _start(lease, plans[name], log_dir, count + 1, extra, spawn)
+            # Each restart its own participant id: not the dead process's (see
+            # restart_profile), nor an earlier restart's, which may be dead too.
+            participant_id = RESTART_PARTICIPANT_IDS[sum(restarts.values()) - 1]
+            processes[name] = _start(lease, plans[name], log_dir, count + 1, extra, spawn,
+                                     participant_id)
             watcher.forget(name, RESTART_GRACE_S)
             write_pids()
             progress.newline()
