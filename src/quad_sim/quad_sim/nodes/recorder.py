@@ -304,12 +304,16 @@ class _Topic:
         """Record up to ``limit`` messages already received, without the executor; how many."""
         handle = self.subscription.handle
         msg_type = self.subscription.msg_type
-        for count in range(limit):
-            with handle:
-                taken = handle.take_message(msg_type, True)
-            if taken is None:
-                return count
-            self.node.record(self, taken[0], taken[1])
+        record = self.node.record
+        # One hold of the handle for the whole burst (rclpy's guard against its
+        # destruction mid-take), not one per message: the burst is this thread's.
+        with handle:
+            take = handle.take_message
+            for count in range(limit):
+                taken = take(msg_type, True)
+                if taken is None:
+                    return count
+                record(self, taken[0], taken[1])
         return limit
 
 
