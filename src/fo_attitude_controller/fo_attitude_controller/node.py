@@ -57,6 +57,8 @@ import sys
 from geometry_msgs.msg import InertiaStamped, QuaternionStamped, Vector3Stamped, WrenchStamped
 
 from quad_common import topics
+from quad_common.cdr import (CdrError, decode_inertia_stamped, decode_quaternion_stamped,
+                             decode_vector3_stamped)
 from quad_common.conversions import (InvalidMessage, mass_estimate_from_msg,
                                      quaternion_from_msg, received_stamp_ns,
                                      thrust_setpoint_from_msg, wrench_command_bytes)
@@ -99,11 +101,12 @@ class AttitudeControllerNode(TickedNode):
         ], trigger='odom')
         self.add_odometry_input('odom')
         self.add_input('attitude', QuaternionStamped, topics.ATTITUDE_SETPOINT,
-                       self._parse_attitude)
-        self.add_input('thrust', Vector3Stamped, topics.THRUST_SETPOINT, self._parse_thrust)
+                       self._parse_attitude, decode=decode_quaternion_stamped)
+        self.add_input('thrust', Vector3Stamped, topics.THRUST_SETPOINT, self._parse_thrust,
+                       decode=decode_vector3_stamped)
         # Failsafe thrust only: a plain subscription, never a lockstep-gated input.
         self.create_subscription(InertiaStamped, topics.MASS_ESTIMATE, self._on_mass,
-                                 STREAM_QOS)
+                                 STREAM_QOS, raw=True)
         self.pub_wrench = self.create_output(WrenchStamped, topics.WRENCH_CMD)
         self.get_logger().info(f'{self.controller_kind} attitude control at '
                                f'{1.0 / dt_s:g} Hz, {self.mode} mode')
@@ -119,13 +122,14 @@ class AttitudeControllerNode(TickedNode):
         return (received_stamp_ns(msg.header.stamp),
                 thrust_setpoint_from_msg(msg, self.max_thrust_n))
 
-    def _on_mass(self, msg: InertiaStamped) -> None:
+    def _on_mass(self, data: bytes) -> None:
         """Keep the newest valid m_hat for the failsafe hover thrust."""
         try:
+            msg = decode_inertia_stamped(data)
             stamp_ns = received_stamp_ns(msg.header.stamp)
             mass_kg = mass_estimate_from_msg(msg, self.vehicle.airframe_mass_kg,
                                              self.vehicle.max_takeoff_mass_kg)
-        except InvalidMessage as exc:
+        except (CdrError, InvalidMessage) as exc:
             self.reject(topics.MASS_ESTIMATE, str(exc))
             return
         if self._too_far_ahead(topics.MASS_ESTIMATE, stamp_ns):

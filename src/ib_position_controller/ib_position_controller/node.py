@@ -97,6 +97,7 @@ from geometry_msgs.msg import (InertiaStamped, PoseStamped, QuaternionStamped,
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common import topics
+from quad_common.cdr import decode_inertia_stamped
 from quad_common.conversions import InvalidMessage
 from quad_common.lockstep import InputRule
 from quad_common.node_base import TickedNode, run_node
@@ -139,7 +140,8 @@ class PositionControllerNode(TickedNode):
         self.add_odometry_input('odom')
         if self.uses_estimate:
             self.add_input('mass', InertiaStamped, topics.MASS_ESTIMATE,
-                           lambda msg: mass_estimate_from_msg(msg, self.vehicle))
+                           lambda msg: mass_estimate_from_msg(msg, self.vehicle),
+                           decode=decode_inertia_stamped)
         self.create_subscription(PoseStamped, topics.SETPOINT_POSE, self._on_pose, EVENT_QOS)
         self.create_subscription(MultiDOFJointTrajectory, topics.SETPOINT_TRAJECTORY,
                                  self._on_trajectory, EVENT_QOS)

@@ -108,6 +108,7 @@ from geometry_msgs.msg import InertiaStamped, Vector3Stamped, WrenchStamped
 from trajectory_msgs.msg import JointTrajectory
 
 from quad_common import topics
+from quad_common.cdr import decode_vector3_stamped
 from quad_common.conversions import payload_flow_from_msg, received_stamp_ns
 from quad_common.limits import MAX_FLOW_RATE_SPEC
 from quad_common.lockstep import InputRule, Offset
@@ -159,7 +160,7 @@ class MassEstimatorNode(TickedNode):
             'odom', on_odometry=self._keep_odometry if self.method == 'kalman' else None)
         if self.method == 'lyapunov':
             self.add_input('terms', Vector3Stamped, topics.POSITION_CTRL_ALTITUDE_TERMS,
-                           altitude_terms_from_msg)
+                           altitude_terms_from_msg, decode=decode_vector3_stamped)
         else:
             self.add_input('wrench', WrenchStamped, topics.WRENCH_CMD, self._parse_wrench,
                            on_accepted=self._keep_wrench)

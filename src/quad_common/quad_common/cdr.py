@@ -15,7 +15,12 @@ The other messages of every tick are made here too, for the same reason
 trip through the middleware, measured in bench/NOTES.md): ``/clock``
 (:func:`encode_clock`), ``/quad/rotor_speeds`` (:func:`encode_joint_state`)
 and ``/quad/wrench_cmd`` (:func:`encode_wrench_stamped`, read back by the
-simulator with :func:`decode_wrench_stamped`). Their bytes are the ones an
+simulator with :func:`decode_wrench_stamped`), and the 100 Hz outputs of the
+position controller and the estimator (:func:`encode_vector3_stamped`,
+:func:`encode_quaternion_stamped`, :func:`encode_inertia_stamped`), which
+their readers decode into views with the typed message's attribute names
+(:func:`decode_vector3_stamped` and the like; rclpy takes 12-29 us to build
+one of these messages in Python here). Their bytes are the ones an
 rclpy publisher of the typed message puts on the wire (zeroed padding, no
 trailing alignment: a bag recorded before this codec and one after are
 byte-identical); ``rclpy.serialization.serialize_message`` may leave
@@ -31,6 +36,7 @@ pose.orientation (4), pose.covariance (36), twist.linear (3), twist.angular
 from __future__ import annotations
 
 import struct
+from typing import NamedTuple
 
 _ENCAPSULATION = b'\x00\x01\x00\x00'      # CDR, little endian
 _STAMP = struct.Struct('<iI')
@@ -46,6 +52,66 @@ _INERTIA = struct.Struct('<10d')     # m, com (3), ixx, ixy, ixz, iyy, iyz, izz
 
 class CdrError(ValueError):
     """Bytes that are not a well-formed message of the expected type."""
+
+
+# Views of decoded messages: the fields of the rclpy message under the same
+# attribute names, so that one validator (quad_common.conversions) reads a
+# typed message or these; tuples, about a tenth of a typed message's cost.
+class Time(NamedTuple):
+    """``builtin_interfaces/Time``."""
+    sec: int
+    nanosec: int
+
+
+class Header(NamedTuple):
+    """``std_msgs/Header``."""
+    stamp: Time
+    frame_id: str
+
+
+class Vector3(NamedTuple):
+    """``geometry_msgs/Vector3``."""
+    x: float
+    y: float
+    z: float
+
+
+class Quaternion(NamedTuple):
+    """``geometry_msgs/Quaternion``."""
+    x: float
+    y: float
+    z: float
+    w: float
+
+
+class Inertia(NamedTuple):
+    """``geometry_msgs/Inertia``."""
+    m: float
+    com: Vector3
+    ixx: float
+    ixy: float
+    ixz: float
+    iyy: float
+    iyz: float
+    izz: float
+
+
+class Vector3StampedView(NamedTuple):
+    """``geometry_msgs/Vector3Stamped`` as decoded by :func:`decode_vector3_stamped`."""
+    header: Header
+    vector: Vector3
+
+
+class QuaternionStampedView(NamedTuple):
+    """``geometry_msgs/QuaternionStamped`` (:func:`decode_quaternion_stamped`)."""
+    header: Header
+    quaternion: Quaternion
+
+
+class InertiaStampedView(NamedTuple):
+    """``geometry_msgs/InertiaStamped`` (:func:`decode_inertia_stamped`)."""
+    header: Header
+    inertia: Inertia
 
 
 def _align(offset: int, size: int) -> int:
@@ -149,6 +215,36 @@ def encode_wrench_stamped(time_ns: int, frame_id: str, force, torque) -> bytes:
     return _stamped(time_ns, frame_id, _VECTOR3_PAIR, (*force, *torque))
 
 
+def _decode_stamped(data: bytes, layout: struct.Struct, what: str) -> tuple[Header, tuple]:
+    """The Header and the doubles of a ``*Stamped`` message of doubles."""
+    _check_encapsulation(data)
+    try:
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        frame_id, offset = _read_string(data, 8)
+        values = layout.unpack_from(data, 4 + _align(offset, 8))
+    except struct.error as exc:
+        raise CdrError(f'truncated {what} ({len(data)} bytes): {exc}') from exc
+    return Header(Time(sec, nanosec), frame_id), values
+
+
+def decode_vector3_stamped(data: bytes) -> Vector3StampedView:
+    """A serialized ``geometry_msgs/Vector3Stamped``; CdrError if it is not one."""
+    header, values = _decode_stamped(data, _VECTOR3, 'Vector3Stamped')
+    return Vector3StampedView(header, Vector3(*values))
+
+
+def decode_quaternion_stamped(data: bytes) -> QuaternionStampedView:
+    """A serialized ``geometry_msgs/QuaternionStamped``; CdrError if it is not one."""
+    header, values = _decode_stamped(data, _QUATERNION, 'QuaternionStamped')
+    return QuaternionStampedView(header, Quaternion(*values))
+
+
+def decode_inertia_stamped(data: bytes) -> InertiaStampedView:
+    """A serialized ``geometry_msgs/InertiaStamped``; CdrError if it is not one."""
+    header, values = _decode_stamped(data, _INERTIA, 'InertiaStamped')
+    return InertiaStampedView(header, Inertia(values[0], Vector3(*values[1:4]), *values[4:]))
+
+
 def encode_vector3_stamped(time_ns: int, frame_id: str, xyz) -> bytes:
     """Serialized ``geometry_msgs/Vector3Stamped``."""
     return _stamped(time_ns, frame_id, _VECTOR3, xyz)
@@ -172,14 +268,8 @@ def decode_wrench_stamped(data: bytes):
     The stamp is returned as its two fields, for the caller's own stamp
     check. Raises CdrError on bytes that are not a WrenchStamped.
     """
-    _check_encapsulation(data)
-    try:
-        sec, nanosec = _STAMP.unpack_from(data, 4)
-        frame_id, offset = _read_string(data, 8)
-        values = _VECTOR3_PAIR.unpack_from(data, 4 + _align(offset, 8))
-    except struct.error as exc:
-        raise CdrError(f'truncated WrenchStamped ({len(data)} bytes): {exc}') from exc
-    return sec, nanosec, frame_id, values[0:3], values[3:6]
+    header, values = _decode_stamped(data, _VECTOR3_PAIR, 'WrenchStamped')
+    return header.stamp.sec, header.stamp.nanosec, header.frame_id, values[0:3], values[3:6]
 
 
 def _double_sequence(body: bytearray, values) -> None:

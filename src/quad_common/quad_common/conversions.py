@@ -4,7 +4,9 @@ The one module that touches message fields, so that node callbacks stay free
 of field arithmetic and the pure cores never see a message. Every ``*_from_msg``
 function validates what it reads and raises :class:`InvalidMessage`, whose
 text names the field and value, so that a node can log one precise line and
-refuse the message.
+refuse the message. A ``*_from_msg`` reads attributes only, so it takes the
+rclpy message or its :mod:`quad_common.cdr` view alike (the 100 Hz inputs
+arrive raw and are decoded there, ``TickedNode.add_input(decode=...)``).
 """
 
 from __future__ import annotations

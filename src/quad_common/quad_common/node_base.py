@@ -281,19 +281,34 @@ class TickedNode(Node):
 
     def add_input(self, name: str, msg_type, topic: str,
                   parse: Callable[[Any], Any], qos=STREAM_QOS,
-                  on_accepted: Optional[Callable[[int, Any], None]] = None) -> None:
+                  on_accepted: Optional[Callable[[int, Any], None]] = None,
+                  decode: Optional[Callable[[bytes], Any]] = None) -> None:
         """Subscribe ``topic``; each message is parsed, validated and buffered.
 
         ``on_accepted`` (stamp_ns, value) sees each message that was valid and
         in time order (e.g. to keep a window of them); a refused one never.
+        ``decode`` (a :mod:`quad_common.cdr` decoder) takes the message raw and
+        hands ``parse`` its view (the typed message's attribute names) instead
+        of an rclpy message, which costs 12-29 us to build here; bytes it
+        cannot read are refused with its reason.
         """
         if on_accepted is not None:
             self._on_accepted[name] = on_accepted
 
-        def callback(msg, name=name, topic=topic, parse=parse):
-            self._on_input(name, topic, parse, msg)
+        if decode is None:
+            def callback(msg, name=name, topic=topic, parse=parse):
+                self._on_input(name, topic, parse, msg)
+        else:
+            def callback(data, name=name, topic=topic, parse=parse, decode=decode):
+                try:
+                    msg = decode(data)
+                except CdrError as exc:
+                    self.reject(topic, str(exc))
+                    return                  # answers nothing (TickGate.offer)
+                self._on_input(name, topic, parse, msg)
         self._input_subscriptions[name] = (
-            topic, self.create_subscription(msg_type, topic, callback, qos))
+            topic, self.create_subscription(msg_type, topic, callback, qos,
+                                            raw=decode is not None))
         if qos is STREAM_QOS:
             self.publisher_watch.add(topic, self._input_subscriptions[name][1])
 

@@ -10,12 +10,15 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from rclpy.serialization import deserialize_message, serialize_message
 
-from quad_common.cdr import CdrError, decode_odometry, stamp_ns_of
+from quad_common.cdr import (CdrError, decode_inertia_stamped, decode_odometry,
+                             decode_quaternion_stamped, decode_vector3_stamped, stamp_ns_of)
 from quad_common.conversions import (InvalidMessage, clock_bytes, clock_msg, inertia_bytes,
-                                     inertia_msg, odometry_bytes, odometry_from_bytes,
+                                     inertia_msg, mass_estimate_from_msg, odometry_bytes,
+                                     odometry_from_bytes,
                                      odometry_from_msg, odometry_msg, quaternion_bytes,
-                                     quaternion_msg, received_stamp_ns, rotor_speeds_bytes,
-                                     rotor_speeds_msg, vector3_bytes, vector3_msg,
+                                     quaternion_from_msg, quaternion_msg, received_stamp_ns,
+                                     rotor_speeds_bytes, rotor_speeds_msg, vector3_bytes,
+                                     vector3_from_msg, vector3_msg,
                                      wrench_command_bytes, wrench_command_from_bytes,
                                      wrench_command_from_msg, wrench_command_msg)
 
@@ -96,3 +99,36 @@ def test_bad_wrench_bytes_are_refused_with_the_reason():
         wrench_command_from_bytes(b'\x01\x01' + data[2:])
     with pytest.raises(InvalidMessage, match=r'wrench.force.z is -1.0 N'):
         wrench_command_from_bytes(wrench_command_bytes(STATE[0], (-1.0, 0.0, 0.0, 0.0)))
+
+
+def test_the_100_hz_inputs_decode_to_views_the_validators_read_like_the_messages():
+    stamp = STATE[0]
+    vector = vector3_msg(stamp, 'world', (1.5, -2.0, 3.0))
+    quaternion = quaternion_msg(stamp, 'world', (0.0, 0.0, 0.6, 0.8))
+    inertia = inertia_msg(stamp, 'base_link', 25.5)
+    # rclpy's own bytes (unzeroed padding) and this codec's read the same.
+    for data in (serialize_message(vector), vector3_bytes(stamp, 'world', (1.5, -2.0, 3.0))):
+        view = decode_vector3_stamped(data)
+        assert vector3_from_msg(view, ('world',)) == vector3_from_msg(vector, ('world',))
+        assert received_stamp_ns(view.header.stamp) == stamp
+    for data in (serialize_message(quaternion), quaternion_bytes(stamp, 'world',
+                                                                 (0.0, 0.0, 0.6, 0.8))):
+        assert quaternion_from_msg(decode_quaternion_stamped(data)) == \
+            quaternion_from_msg(quaternion)
+    for data in (serialize_message(inertia), inertia_bytes(stamp, 'base_link', 25.5)):
+        assert mass_estimate_from_msg(decode_inertia_stamped(data), 9.0, 40.0) == \
+            mass_estimate_from_msg(inertia, 9.0, 40.0) == 25.5
+
+
+def test_views_are_refused_like_the_messages_and_bad_bytes_with_the_reason():
+    wrong_frame = decode_vector3_stamped(vector3_bytes(STATE[0], 'map', (1.0, 2.0, 3.0)))
+    with pytest.raises(InvalidMessage, match="frame_id is 'map'"):
+        vector3_from_msg(wrong_frame, ('world',))
+    nan_mass = decode_inertia_stamped(inertia_bytes(STATE[0], 'base_link', math.nan))
+    with pytest.raises(InvalidMessage, match='inertia.m'):
+        mass_estimate_from_msg(nan_mass, 9.0, 40.0)
+    data = quaternion_bytes(STATE[0], 'world', (0.0, 0.0, 0.0, 1.0))
+    with pytest.raises(CdrError, match='truncated QuaternionStamped'):
+        decode_quaternion_stamped(data[:30])
+    with pytest.raises(CdrError, match='not little-endian CDR'):
+        decode_inertia_stamped(b'\x00\x00\x00\x00' + data[4:])
