@@ -344,7 +344,7 @@ def vector3_msg(time_ns: int, frame_id: str, xyz) -> Vector3Stamped:
 
 def vector3_bytes(time_ns: int, frame_id: str, xyz) -> bytes:
     """Serialized :func:`vector3_msg` (100 Hz outputs), fast (:mod:`quad_common.cdr`)."""
-    return encode_vector3_stamped(time_ns, frame_id, [float(c) for c in xyz])
+    return encode_vector3_stamped(time_ns, frame_id, xyz)   # struct packs any number
 
 
 def vector3_from_msg(msg: Vector3Stamped, frames: Sequence[str]) -> tuple[float, float, float]:
@@ -365,7 +365,7 @@ def quaternion_msg(time_ns: int, frame_id: str, quaternion_xyzw) -> QuaternionSt
 
 def quaternion_bytes(time_ns: int, frame_id: str, quaternion_xyzw) -> bytes:
     """Serialized :func:`quaternion_msg` (100 Hz), fast (:mod:`quad_common.cdr`)."""
-    return encode_quaternion_stamped(time_ns, frame_id, [float(c) for c in quaternion_xyzw])
+    return encode_quaternion_stamped(time_ns, frame_id, quaternion_xyzw)
 
 
 def quaternion_from_msg(msg: QuaternionStamped) -> tuple[float, float, float, float]:

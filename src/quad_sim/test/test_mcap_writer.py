@@ -130,9 +130,19 @@ def test_the_open_chunk_counts_its_messages_until_it_is_written():
     assert writer.open_chunk_messages == 2
     writer.add_message(channel, 3, b'x' * 1000, 3)   # over the chunk size: written
     assert writer.open_chunk_messages == 0
-    writer.add_message(channel, 4, b'x', 4)
+    writer.add_message(channel, 0, b'x', 4)      # earlier than all: in the open chunk
+    assert writer.message_count == 4 and writer.time_range_ns == (0, 3)
     writer.flush()
     assert writer.open_chunk_messages == 0
+    assert writer.message_count == 4 and writer.time_range_ns == (0, 3)
+
+
+def test_an_unchunked_file_refuses_messages():
+    writer = McapWriter(io.BytesIO(), chunk_size=None)
+    writer.start(profile='ros2', library='test')
+    assert writer.message_count == 0 and writer.time_range_ns is None
+    with pytest.raises(ValueError, match='unchunked file takes no messages'):
+        writer.add_message(1, 0, b'x', 0)
 
 
 def test_an_unknown_compression_is_refused():

@@ -61,9 +61,9 @@ class McapWriter:
         Where the records go, in order; nothing is read back.
     chunk_size : int or None
         A chunk is finished once its uncompressed records exceed this many
-        bytes; ``None`` writes no chunks (records straight into the data
-        section; then only metadata is indexed, as the bag writer does for
-        an empty bag).
+        bytes; ``None`` writes no chunks and takes no messages (schemas and
+        channels straight into the data section, only metadata indexed: the
+        bag writer's file for a bag without messages).
     compression : str
         ``zstd``, ``lz4`` or ``none``, per chunk.
     repeat_definitions : bool
@@ -90,7 +90,8 @@ class McapWriter:
         self._metadata_indexes: list[MetadataIndex] = []
         self._chunk_count = 0
         self._metadata_count = 0
-        # Statistics: per channel in the order of its first message, as the mcap writer.
+        # Statistics of the finished chunks (folded in per chunk, not per message):
+        # per channel in the order of its first message, as the mcap writer.
         self._message_count = 0
         self._start_ns = 0
         self._end_ns = 0
@@ -140,23 +141,10 @@ class McapWriter:
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
                     sequence: int = 0) -> None:
         """Append one Message record (times in ns, ``sequence`` a uint32)."""
+        if self._chunk_size is None:
+            raise ValueError('an unchunked file takes no messages (chunk_size is None)')
         header = _MESSAGE_HEADER.pack(Opcode.MESSAGE, _MESSAGE_FIELDS_BYTES + len(data),
                                       channel_id, sequence, log_time, publish_time)
-        if self._message_count:
-            if log_time < self._start_ns:
-                self._start_ns = log_time
-        else:
-            self._start_ns = log_time
-        if log_time > self._end_ns:
-            self._end_ns = log_time
-        self._message_count += 1
-        counts = self._channel_counts
-        counts[channel_id] = counts.get(channel_id, 0) + 1
-        if self._chunk_size is None:
-            self._records.write(header)
-            self._records.write(data)
-            self._flush_records()
-            return
         chunk = self._chunk
         if self._chunk_messages:
             if log_time < self._chunk_start_ns:
@@ -180,6 +168,21 @@ class McapWriter:
     def open_chunk_messages(self) -> int:
         """Messages in the chunk not yet written to the stream."""
         return self._chunk_messages
+
+    @property
+    def message_count(self) -> int:
+        """Messages added so far."""
+        return self._message_count + self._chunk_messages
+
+    @property
+    def time_range_ns(self) -> Optional[tuple[int, int]]:
+        """(earliest, latest) log time of the messages added so far; None before the first."""
+        ranges = [(self._start_ns, self._end_ns)] if self._message_count else []
+        if self._chunk_messages:
+            ranges.append((self._chunk_start_ns, self._chunk_end_ns))
+        if not ranges:
+            return None
+        return min(r[0] for r in ranges), max(r[1] for r in ranges)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A Metadata record (after the open records), indexed in the summary."""
@@ -244,6 +247,11 @@ class McapWriter:
             message_index_length=self._records.count, compression=chunk.compression,
             compressed_size=len(compressed), uncompressed_size=len(data)))
         self._flush_records()
+        self._start_ns, self._end_ns = self.time_range_ns
+        self._message_count += self._chunk_messages
+        counts = self._channel_counts
+        for channel_id, pairs in self._chunk_index.items():
+            counts[channel_id] = counts.get(channel_id, 0) + len(pairs) // 2
         self._chunk = bytearray()
         self._chunk_messages = 0
         self._chunk_start_ns = self._chunk_end_ns = 0

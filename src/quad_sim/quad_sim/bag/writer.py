@@ -392,9 +392,6 @@ class BagWriter:
         self._lock = threading.Lock()
         self._topics: dict[str, _Topic] = {}
         self._schema_ids: dict[str, int] = {}
-        self._message_count = 0
-        self._start_ns: int | None = None
-        self._end_ns: int | None = None
         self._closed = False
         self._compression = compression
         self._sink = _UnbufferedSink(self.mcap_path)
@@ -467,7 +464,7 @@ class BagWriter:
             definition = get_definition(type_name)
             topic = _Topic(name, type_name, definition.type_hash, profiles, serialization_format)
             self._topics[name] = topic
-            if self._message_count == 0:
+            if self._writer.message_count == 0:
                 self._register(topic)
             # Later topics are registered with their first message (see _register).
 
@@ -502,7 +499,7 @@ class BagWriter:
     @property
     def message_count(self) -> int:
         """Messages written so far."""
-        return self._message_count
+        return self._writer.message_count
 
     # -- messages --------------------------------------------------------------
 
@@ -562,13 +559,6 @@ class BagWriter:
             self._writer.add_message(entry.channel_id, log_time_ns, data, publish_time_ns,
                                      sequence & 0xFFFFFFFF)
             entry.message_count += 1
-            self._message_count += 1
-            if self._start_ns is None:
-                self._start_ns = self._end_ns = log_time_ns
-            elif log_time_ns < self._start_ns:
-                self._start_ns = log_time_ns
-            elif log_time_ns > self._end_ns:
-                self._end_ns = log_time_ns
             if self._flush_interval_s is not None:
                 now = time.monotonic()
                 if now - self._last_flush >= self._flush_interval_s:
@@ -589,18 +579,20 @@ class BagWriter:
 
         Every nested mapping is a fresh object, so YAML output has no anchors.
         """
-        if self._start_ns is None:
+        time_range = self._writer.time_range_ns
+        if time_range is None:
             # rosbag2 leaves starting_time at time_point::max() when nothing was recorded.
             start_ns, duration_ns = INFINITE_DURATION_NS, 0
         else:
-            start_ns, duration_ns = self._start_ns, self._end_ns - self._start_ns
+            start_ns, duration_ns = time_range[0], time_range[1] - time_range[0]
+        message_count = self._writer.message_count
         file_name = self.mcap_path.name
         return {
             'version': METADATA_VERSION,
             'storage_identifier': STORAGE_IDENTIFIER,
             'duration': {'nanoseconds': duration_ns},
             'starting_time': {'nanoseconds_since_epoch': start_ns},
-            'message_count': self._message_count,
+            'message_count': message_count,
             'topics_with_message_count': [
                 {
                     'topic_metadata': {
@@ -622,7 +614,7 @@ class BagWriter:
                     'path': file_name,
                     'starting_time': {'nanoseconds_since_epoch': start_ns},
                     'duration': {'nanoseconds': duration_ns},
-                    'message_count': self._message_count,
+                    'message_count': message_count,
                 },
             ],
             'custom_data': dict(self.custom_data) if self.custom_data else None,
@@ -637,7 +629,7 @@ class BagWriter:
             self._closed = True
             try:
                 metadata = self.metadata()
-                if self._message_count == 0:
+                if self._writer.message_count == 0:
                     # Nothing flushed the definitions out of the open chunk: write
                     # the file again, unchunked, so that they reach the data section.
                     self._sink.truncate()
