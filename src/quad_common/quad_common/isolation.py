@@ -10,6 +10,7 @@ of a test or a tool on an rclpy context of its own, on one domain;
 from __future__ import annotations
 
 import fcntl
+import functools
 import math
 import os
 import random
@@ -311,7 +312,8 @@ def spawn_fresh(command: list[str], env: dict, log_path: Path) -> subprocess.Pop
     """``command`` as a new process (an interpreter of its own), output to ``log_path``."""
     with open(log_path, 'w') as log_file:       # the child has its own copy
         return subprocess.Popen(command, env=env, stdout=log_file, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, preexec_fn=stop_with_parent)
+                                stdin=subprocess.DEVNULL,
+                                preexec_fn=functools.partial(stop_with_parent, os.getpid()))
 
 
 def parameter_arguments(params: dict) -> list[str]:
@@ -322,16 +324,20 @@ def parameter_arguments(params: dict) -> list[str]:
     return out
 
 
-def stop_with_parent() -> None:
+def stop_with_parent(parent_pid: Optional[int] = None) -> None:
     """In the child, before exec (or at a fork): SIGTERM it when its parent dies.
 
     A run killed with SIGKILL cannot stop its nodes; without this a realtime
     node would fly on, orphaned, and load the machine for the next run.
     Linux only (prctl PR_SET_PDEATHSIG). The function was looked up in the
     parent: a child forked from a threaded process must not import or load.
+    ``parent_pid`` (the parent's, taken before the fork): a parent that died
+    before the signal was armed never sends it, so the child then ends itself.
     """
     if _PRCTL is not None:
         _PRCTL(1, signal.SIGTERM)              # PR_SET_PDEATHSIG = 1
+        if parent_pid is not None and os.getppid() != parent_pid:
+            os.kill(os.getpid(), signal.SIGTERM)
 
 
 def _find_prctl():

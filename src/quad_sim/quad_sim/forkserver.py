@@ -38,6 +38,7 @@ baseline).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import select
@@ -59,6 +60,22 @@ class ForkServerError(RuntimeError):
 
 
 # -- the client ------------------------------------------------------------------------
+def _ended(pid: int) -> bool:
+    """Whether an orphaned child (its parent, the server, is dead) has ended.
+
+    A zombie has: it waits for the init process to reap it, which this
+    machine's does seconds later (2.4 s for an orphan measured here).
+    """
+    try:
+        with open(f'/proc/{pid}/stat') as stat:
+            # The state follows the command name, which is in parentheses.
+            return stat.read().rsplit(')', 1)[1].split()[0] == 'Z'
+    except FileNotFoundError:
+        return True
+    except (OSError, IndexError):
+        return False
+
+
 class ForkedProcess:
     """A child of the fork server, with the part of ``subprocess.Popen`` a run uses."""
 
@@ -112,7 +129,8 @@ class ForkServer:
         from quad_common.isolation import stop_with_parent
         self._process = subprocess.Popen(
             [sys.executable, '-m', 'quad_sim.forkserver'], stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, stderr=None, env=env, preexec_fn=stop_with_parent)
+            stdout=subprocess.PIPE, stderr=None, env=env,
+            preexec_fn=functools.partial(stop_with_parent, os.getpid()))
         self._buffer = b''
         self._replies: dict[int, dict] = {}
         self._exits: dict[int, int] = {}
@@ -150,9 +168,7 @@ class ForkServer:
         # Its children were sent SIGTERM (they die with it): report them so once gone.
         self._gone = True
         for pid in self._children - self._exits.keys():
-            try:
-                os.kill(pid, 0)
-            except ProcessLookupError:
+            if _ended(pid):
                 self._exits[pid] = -signal.SIGTERM
 
     def exit_code(self, pid: int) -> Optional[int]:
@@ -322,17 +338,17 @@ def _exit_code(code) -> int:
     return 1
 
 
-def _child(request: dict, entry: str, keep_closed: list[int]) -> None:
+def _child(request: dict, entry: str, keep_closed: list[int], server_pid: int) -> None:
     """In the forked child: become the requested node process; never returns."""
     code = 1
     try:
+        from quad_common.isolation import stop_with_parent
+        stop_with_parent(server_pid)     # first: the server may be killed at any moment
         for fd in keep_closed:
             os.close(fd)
         signal.set_wakeup_fd(-1)
         signal.signal(signal.SIGCHLD, signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.default_int_handler)
-        from quad_common.isolation import stop_with_parent
-        stop_with_parent()
         log = os.open(request['log'], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         os.dup2(log, 1)
         os.dup2(log, 2)
@@ -422,9 +438,11 @@ def serve() -> int:
                             'error': f'no console script {request["entry"]!r}'})
                     continue
                 sys.stderr.flush()
+                server_pid = os.getpid()
                 pid = os.fork()
                 if pid == 0:
-                    _child(request, entry, [wake_read, wake_write, answers.fileno()])
+                    _child(request, entry, [wake_read, wake_write, answers.fileno()],
+                           server_pid)
                 children.add(pid)
                 answer({'id': request['id'], 'pid': pid})
     return 0

@@ -1,13 +1,16 @@
 """quad_sim.forkserver: node processes forked from a pre-imported parent, as real processes."""
 
+import functools
 import io
 import signal
 import subprocess
+import sys
+import time
 
 import pytest
 
 from quad_common import topics
-from quad_common.isolation import RosTestHarness, start_node
+from quad_common.isolation import RosTestHarness, start_node, stop_with_parent
 from quad_sim import forkserver
 from quad_sim.forkserver import ForkServer, ForkServerError, NodeLauncher
 
@@ -77,6 +80,31 @@ def test_children_die_with_the_server(lease, tmp_path):
     server._process.kill()
     assert node.process.wait(10) == -signal.SIGTERM
     server.close()
+
+
+def test_a_child_whose_parent_died_before_it_armed_the_signal_ends_itself():
+    """The race of a server killed right after a fork: the child ends, not flies on."""
+    # Told a parent pid that is not its parent's, as if the real one had died already.
+    child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(30)'],
+                             preexec_fn=functools.partial(stop_with_parent, 1))
+    assert child.wait(10) == -signal.SIGTERM
+
+
+def test_an_orphan_counts_as_ended_once_it_is_a_zombie():
+    """After the server's death its children are init's to reap, seconds later here."""
+    child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(30)'])
+    try:
+        assert not forkserver._ended(child.pid)
+        child.kill()
+        deadline = time.monotonic() + 10
+        while not forkserver._ended(child.pid):     # a zombie until reaped below
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        assert child.poll() == -signal.SIGKILL      # it was still there to reap
+        assert forkserver._ended(child.pid)         # and now it is gone
+    finally:
+        child.kill()
+        child.wait()
 
 
 def test_the_launcher_starts_afresh_when_told_or_when_the_server_fails(lease, tmp_path,
